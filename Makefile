@@ -1,0 +1,38 @@
+# vagn — the two commands: `make demo` and `make test`. Both set up .venv themselves.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+DEMO   := demo_out
+
+.PHONY: venv test test-fast lint bench demo clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+test: venv  ## the whole suite, slow end-to-end tests included (what CI runs)
+	$(BIN)/python -m pytest -q
+
+test-fast: venv  ## skip the slow end-to-end tests
+	$(BIN)/python -m pytest -q -m "not slow"
+
+lint: venv
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy
+
+bench: venv
+	@for script in benchmarks/bench_*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
+
+demo: venv  ## the whole pipeline on the built-in sample recording
+	mkdir -p $(DEMO)
+	test -e $(DEMO)/sample.bag || $(BIN)/python -m vagn.sim.sample $(DEMO)/sample.bag --duration 60
+	$(BIN)/vagn info $(DEMO)/sample.bag
+	$(BIN)/vagn ingest $(DEMO)/sample.bag --out $(DEMO)/demo --force
+	$(BIN)/vagn info $(DEMO)/demo
+
+clean:
+	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,3 @@
+from vagn.cli import main
+
+main()

@@ -1,0 +1,237 @@
+"""The typed configuration (`configs/*.yaml`) shared by every stage.
+
+Configs are loaded with `yaml.safe_load` into frozen dataclasses; unknown keys, wrong types and
+out-of-range values are rejected with a message that names the file and the dotted key. Defaults
+live in `configs/jackal.yaml`; the dataclass defaults below are ROS's own where one exists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from vagn.errors import VagnError
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "jackal.yaml"
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot: kinematic limits and the one footprint polygon every stage shares."""
+
+    name: str = "jackal"
+    base_frame: str = "base_link"
+    #: footprint polygon in the robot frame (m), as costmap_2d's `footprint` parameter
+    footprint: tuple[tuple[float, float], ...] = (
+        (-0.21, -0.165),
+        (-0.21, 0.165),
+        (0.21, 0.165),
+        (0.21, -0.165),
+    )
+    footprint_padding_m: float = 0.01
+    max_vel_x_mps: float = 2.0
+    min_vel_x_mps: float = 0.0
+    max_vel_theta_radps: float = 4.0
+    acc_lim_x_mps2: float = 10.0
+    acc_lim_theta_radps2: float = 20.0
+
+    def validate(self, where: str) -> None:
+        if len(self.footprint) < 3:
+            raise VagnError(f"{where}: robot.footprint needs at least 3 points")
+        if self.max_vel_x_mps <= 0 or self.acc_lim_x_mps2 <= 0 or self.acc_lim_theta_radps2 <= 0:
+            raise VagnError(f"{where}: robot velocity and acceleration limits must be positive")
+
+
+@dataclass(frozen=True)
+class TopicsConfig:
+    """Topic names; `null` means auto-detect by message type (see `vagn.ingest.topics`)."""
+
+    scan: str | None = None
+    image: str | None = None
+    cmd: str | None = None
+    odom: str | None = None
+    plan: str | None = None
+    planner_cmd: str | None = None
+
+
+@dataclass(frozen=True)
+class PointCloudConfig:
+    """PointCloud2 → LaserScan, as ROS's pointcloud_to_laserscan does it."""
+
+    target_frame: str | None = None  #: None: the robot's base frame
+    min_height_m: float = -0.1
+    max_height_m: float = 0.5
+    angle_min_rad: float = -3.14159265
+    angle_max_rad: float = 3.14159265
+    angle_increment_rad: float = 0.00872665  #: 0.5 degrees
+    range_min_m: float = 0.3
+    range_max_m: float = 30.0
+
+
+@dataclass(frozen=True)
+class MaxAgeConfig:
+    """Staleness bounds (s): a stream's latest message older than this does not count."""
+
+    scan_s: float = 0.2
+    image_s: float = 0.25
+    cmd_s: float = 0.5
+    odom_s: float = 0.2
+    planner_cmd_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    rate_hz: float | None = None  #: None: one step per scan
+    #: (height, width) of stored images; the paper downsamples 256×320, we default smaller for CPUs
+    image_size: tuple[int, int] = (96, 120)
+    max_age: MaxAgeConfig = field(default_factory=MaxAgeConfig)
+    #: how far past the ends of a transform stream tf lookups may extrapolate (s)
+    tf_tolerance_s: float = 0.5
+    local_goal_lookahead_m: float = 1.0
+    pointcloud: PointCloudConfig = field(default_factory=PointCloudConfig)
+
+    def validate(self, where: str) -> None:
+        h, w = self.image_size
+        if h < 8 or w < 8:
+            raise VagnError(f"{where}: ingest.image_size must be at least 8×8, got {h}×{w}")
+        if self.rate_hz is not None and self.rate_hz <= 0:
+            raise VagnError(f"{where}: ingest.rate_hz must be positive")
+
+
+@dataclass(frozen=True)
+class LocalCostmapConfig:
+    """move_base's local costmap window (ROS defaults: 10 m × 10 m at 0.05 m)."""
+
+    width_m: float = 10.0
+    height_m: float = 10.0
+    resolution_m: float = 0.05
+
+    @property
+    def plan_clip_radius_m(self) -> float:
+        """R of transformGlobalPlan: half the larger side of the window, in whole cells."""
+        size_x = int(self.width_m / self.resolution_m)
+        size_y = int(self.height_m / self.resolution_m)
+        return max(size_x * self.resolution_m, size_y * self.resolution_m) / 2.0
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    topics: TopicsConfig = field(default_factory=TopicsConfig)
+    ingest: IngestConfig = field(default_factory=IngestConfig)
+    local_costmap: LocalCostmapConfig = field(default_factory=LocalCostmapConfig)
+    source: str = "<defaults>"
+
+    @classmethod
+    def from_yaml(cls, path: str | Path | None = None) -> Config:
+        """Load and validate a config file (`configs/jackal.yaml` when `path` is None)."""
+        if path is None:
+            if not DEFAULT_CONFIG.is_file():  # an installed package without the source tree
+                return cls()
+            path = DEFAULT_CONFIG
+        path = Path(path)
+        if not path.is_file():
+            raise VagnError(f"config not found: {path}")
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as err:
+            raise VagnError(f"{path}: not valid YAML ({err})") from None
+        return cls.from_dict(data, where=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "<config>") -> Config:
+        if not isinstance(data, dict):
+            raise VagnError(f"{where}: the top level must be a mapping")
+        data = {k: v for k, v in data.items() if k != "source"}
+        config = _build(cls, data, where, prefix="")
+        config = dataclasses.replace(config, source=where)
+        config.robot.validate(where)
+        config.ingest.validate(where)
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (for manifests); tuples become lists."""
+        data = _plain(dataclasses.asdict(self))
+        assert isinstance(data, dict)
+        return data
+
+    def with_overrides(self, **sections: Any) -> Config:
+        """A copy with some fields of some sections replaced, e.g. `topics={"scan": "/x"}`."""
+        changes = {}
+        for name, values in sections.items():
+            current = getattr(self, name)
+            values = {k: v for k, v in values.items() if v is not None}
+            changes[name] = dataclasses.replace(current, **values)
+        return dataclasses.replace(self, **changes)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+T = TypeVar("T")
+
+
+def _build(cls: type[T], data: Any, where: str, prefix: str) -> T:
+    """Build dataclass `cls` from `data`, rejecting unknown keys and wrong types."""
+    if not isinstance(data, dict):
+        raise VagnError(f"{where}: '{prefix.rstrip('.') or 'config'}' must be a mapping")
+    assert dataclasses.is_dataclass(cls)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise VagnError(
+            f"{where}: unknown key '{prefix}{unknown[0]}' (known: {', '.join(sorted(fields))})"
+        )
+    kwargs = {
+        name: _coerce(hints[name], value, where, f"{prefix}{name}") for name, value in data.items()
+    }
+    return cls(**kwargs)
+
+
+def _coerce(hint: Any, value: Any, where: str, key: str) -> Any:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, where, prefix=key + ".")  # type: ignore[arg-type]
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(inner[0], value, where, key)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise VagnError(f"{where}: '{key}' must be a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(args[0], v, where, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise VagnError(f"{where}: '{key}' must have {len(args)} entries, got {len(value)}")
+        return tuple(_coerce(a, v, where, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise VagnError(f"{where}: '{key}' must be a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise VagnError(f"{where}: '{key}' must be an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise VagnError(f"{where}: '{key}' must be true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise VagnError(f"{where}: '{key}' must be a string, got {value!r}")
+        return value
+    raise TypeError(f"unsupported config type {hint!r} for {key}")

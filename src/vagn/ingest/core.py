@@ -1,0 +1,488 @@
+"""`vagn ingest`: bags → a synchronized demo dataset.
+
+Two passes over the bags: `/tf_static` first (so PointCloud2 scans can be placed as they are
+read), then every used topic once. Messages are converted to compact per-stream records as they
+arrive; raw images are resized at once, compressed ones kept as bytes and decoded only for the
+steps that use them. Steps are then taken at the scan stream (or a fixed `--rate`), each stream
+contributing its latest message not newer than the step within its staleness bound.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vagn import __version__
+from vagn.config import Config
+from vagn.errors import VagnError
+from vagn.ingest import convert as c
+from vagn.ingest.bags import BagFile, TopicInfo, sha256_of
+from vagn.ingest.dataset import FORMAT_VERSION, check_output_dir, write_demo
+from vagn.ingest.plan import clip_plan, local_goal
+from vagn.ingest.sync import latest_not_newer, sort_stream, uniform_steps
+from vagn.ingest.tf import TfBuffer
+from vagn.ingest.topics import TopicChoice, choose_topics
+
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
+Progress = Callable[[int], None]
+
+
+@dataclass
+class _Stream:
+    """One role's messages as they were read: stamps (ns) and converted payloads."""
+
+    stamps: list[int] = field(default_factory=list)
+    payloads: list[Any] = field(default_factory=list)
+    unstamped: int = 0  #: messages whose header stamp was unset (record time used)
+    invalid: int = 0  #: messages dropped for NaN/inf content
+
+    def add(self, stamp_ns: int, payload: Any) -> None:
+        self.stamps.append(stamp_ns)
+        self.payloads.append(payload)
+
+    def sorted(self) -> tuple[np.ndarray, list[Any]]:
+        order = sort_stream(np.asarray(self.stamps, dtype=np.int64))
+        return np.asarray(self.stamps, dtype=np.int64)[order], [self.payloads[i] for i in order]
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    out: Path
+    num_steps: int
+    dropped: dict[str, int]
+    topics: dict[str, TopicChoice]
+    notes: list[str]
+
+
+def ingest(
+    bags: list[Path],
+    out: Path,
+    config: Config,
+    *,
+    force: bool = False,
+    progress: Progress | None = None,
+    on_total: Callable[[int], None] | None = None,
+) -> IngestResult:
+    """Read `bags`, synchronize them into steps and write the demo directory `out`."""
+    if not bags:
+        raise VagnError("no bags given")
+    check_output_dir(out, force)
+    opened = [_open(path) for path in bags]
+    opened.sort(key=lambda b: b.start_ns)
+    topics = _merge_topics(opened)
+    choices = choose_topics(topics, _given_topics(config))
+    notes = [f"{ch.role}: chose {ch.topic} ({ch.why})" for ch in choices.values()
+             if ch.why.startswith("conventional")]
+
+    with ThreadPoolExecutor(max_workers=1) as pool:  # hashing overlaps with reading
+        digests = [pool.submit(sha256_of, b.path) for b in opened]
+        reader = _Reader(config, choices, topics)
+        wanted = {ch.topic: set(ch.msgtypes) for ch in choices.values()}
+        wanted.setdefault(TF_TOPIC, set(c.TF_TYPES))
+        if on_total is not None:
+            on_total(sum(topics[t].count for t in wanted if t in topics))
+        for bag in opened:
+            reader.read_static_tf(bag)
+        for bag in opened:
+            reader.read(bag, wanted, progress)
+        sources = [
+            {"path": str(b.path.resolve()), "sha256": d.result(), "storage": b.storage,
+             "start_ns": b.start_ns, "end_ns": b.end_ns}
+            for b, d in zip(opened, digests)
+        ]
+    for b in opened:
+        b.close()
+    arrays, manifest = reader.build(notes)
+    manifest["sources"] = sources
+    write_demo(out, arrays, manifest, force)
+    return IngestResult(out, manifest["num_steps"], manifest["dropped_steps"], choices, notes)
+
+
+def _open(path: Path) -> BagFile:
+    return BagFile(path).open()
+
+
+def _merge_topics(bags: list[BagFile]) -> dict[str, TopicInfo]:
+    merged: dict[str, TopicInfo] = {}
+    for bag in bags:
+        for name, info in bag.topics().items():
+            m = merged.setdefault(name, TopicInfo(name))
+            m.msgtypes |= info.msgtypes
+            m.count += info.count
+            m.connections += info.connections
+    return merged
+
+
+def _given_topics(config: Config) -> dict[str, str | None]:
+    t = config.topics
+    return {"scan": t.scan, "image": t.image, "cmd": t.cmd, "odom": t.odom, "plan": t.plan,
+            "planner_cmd": t.planner_cmd}
+
+
+class _Reader:
+    def __init__(
+        self, config: Config, choices: dict[str, TopicChoice], topics: dict[str, TopicInfo]
+    ) -> None:
+        self.config = config
+        self.choices = choices
+        self.role_of = {ch.topic: ch.role for ch in choices.values()}
+        self.tf = TfBuffer(config.ingest.tf_tolerance_s)
+        self.streams = {role: _Stream() for role in choices}
+        self.scan_geometry: c.ScanGeometry | None = None
+        self.scan_kind = ""
+        self.odom_frames: tuple[str, str] | None = None
+        self.plan_frame: str | None = None
+        self.image_encodings: Counter[str] = Counter()
+        self.has_static_tf = TF_STATIC_TOPIC in topics
+
+    # -- reading -----------------------------------------------------------------------------
+    def read_static_tf(self, bag: BagFile) -> None:
+        for _topic, _type, _t, msg in bag.messages({TF_STATIC_TOPIC: set(c.TF_TYPES)}):
+            for parent, child, stamp, t, q in c.transforms(msg):
+                self.tf.add(parent, child, stamp, t, q, static=True)
+
+    def read(self, bag: BagFile, wanted: dict[str, set[str]], progress: Progress | None) -> None:
+        handlers = {
+            "scan": self._scan,
+            "image": self._image,
+            "cmd": self._command,
+            "planner_cmd": self._command,
+            "odom": self._odom,
+            "plan": self._plan,
+        }
+        pending = 0
+        for topic, msgtype, record_ns, msg in bag.messages(wanted):
+            role = self.role_of.get(topic)
+            if role is None:  # /tf
+                for parent, child, stamp, t, q in c.transforms(msg):
+                    self.tf.add(parent, child, stamp, t, q, static=False)
+            else:
+                handlers[role](role, topic, msgtype, record_ns, msg)
+            pending += 1
+            if progress is not None and pending == 256:
+                progress(pending)
+                pending = 0
+        if progress is not None and pending:
+            progress(pending)
+
+    def _stamp(self, stream: _Stream, msg: Any, record_ns: int) -> int:
+        stamp = c.header_stamp_ns(msg)
+        if stamp == 0:
+            stream.unstamped += 1
+            return record_ns
+        return stamp
+
+    def _scan(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
+        stream = self.streams[role]
+        stamp = self._stamp(stream, msg, record_ns)
+        if msgtype == c.CLOUD_TYPE:
+            ranges, geometry = self._cloud_to_scan(msg, topic, stamp)
+            self.scan_kind = "pointcloud2"
+        else:
+            ranges, geometry = c.scan_ranges(msg)
+            self.scan_kind = "laserscan"
+        if self.scan_geometry is None:
+            self.scan_geometry = geometry
+        elif not self.scan_geometry.matches(geometry):
+            raise VagnError(
+                f"{topic}: the scan geometry changes during the recording "
+                f"({self.scan_geometry.num_beams} beams from {self.scan_geometry.angle_min_rad:.4f} "
+                f"rad, then {geometry.num_beams} from {geometry.angle_min_rad:.4f} rad)"
+            )
+        stream.add(stamp, ranges)
+
+    def _cloud_to_scan(self, msg: Any, topic: str, stamp: int) -> tuple[np.ndarray, c.ScanGeometry]:
+        """pointcloud_to_laserscan: keep points in the height band, bin them by bearing, take the
+        nearest per bin; empty bins are +inf."""
+        pc = self.config.ingest.pointcloud
+        target = pc.target_frame or self._base_frame()
+        xyz = c.cloud_xyz(msg, topic)
+        source = msg.header.frame_id.lstrip("/")
+        if source != target:
+            if not self.tf.can_transform(target, source):
+                raise VagnError(
+                    f"{topic}: no transform from the cloud's frame '{source}' to '{target}' "
+                    "(needed to cut the height band); set ingest.pointcloud.target_frame"
+                )
+            m = self.tf.lookup(target, source, stamp)
+            xyz = xyz @ m[:3, :3].T + m[:3, 3]
+        n = int(math.ceil((pc.angle_max_rad - pc.angle_min_rad) / pc.angle_increment_rad))
+        ranges = np.full(n, np.inf, dtype=np.float32)
+        band = (xyz[:, 2] >= pc.min_height_m) & (xyz[:, 2] <= pc.max_height_m)
+        xy = xyz[band, :2]
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        a = np.arctan2(xy[:, 1], xy[:, 0])
+        keep = (r >= pc.range_min_m) & (r <= pc.range_max_m) & (a >= pc.angle_min_rad) & (a <= pc.angle_max_rad)
+        idx = np.minimum(((a[keep] - pc.angle_min_rad) / pc.angle_increment_rad).astype(np.int64), n - 1)
+        np.minimum.at(ranges, idx, r[keep].astype(np.float32))
+        geometry = c.ScanGeometry(target, n, pc.angle_min_rad, pc.angle_increment_rad,
+                                  pc.range_min_m, pc.range_max_m)
+        return ranges, geometry
+
+    def _image(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
+        stream = self.streams[role]
+        stamp = self._stamp(stream, msg, record_ns)
+        if msgtype == c.COMPRESSED_TYPE:
+            self.image_encodings[f"compressed {msg.format}"] += 1
+            stream.add(stamp, ("compressed", np.array(msg.data, dtype=np.uint8)))
+        else:
+            self.image_encodings[msg.encoding] += 1
+            stream.add(stamp, ("rgb", c.image_rgb(msg, self.config.ingest.image_size, topic)))
+
+    def _command(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
+        stream = self.streams[role]
+        stamp = self._stamp(stream, msg, record_ns) if msgtype == c.TWIST_STAMPED_TYPE else record_ns
+        v, w = c.twist_command(msg, msgtype)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            stream.invalid += 1
+            return
+        stream.add(stamp, (v, w))
+
+    def _odom(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
+        stream = self.streams[role]
+        values = c.odometry(msg)
+        if not all(math.isfinite(v) for v in values):
+            stream.invalid += 1
+            return
+        if self.odom_frames is None:
+            self.odom_frames = (msg.header.frame_id.lstrip("/"), msg.child_frame_id.lstrip("/"))
+        stream.add(self._stamp(stream, msg, record_ns), values)
+
+    def _plan(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
+        stream = self.streams[role]
+        poses = c.path_poses(msg)
+        if not np.isfinite(poses).all():
+            stream.invalid += 1
+            return
+        frame = msg.header.frame_id.lstrip("/") or (
+            msg.poses[0].header.frame_id.lstrip("/") if msg.poses else ""
+        )
+        stream.add(self._stamp(stream, msg, record_ns), (frame, poses))
+
+    def _base_frame(self) -> str:
+        return self.odom_frames[1] if self.odom_frames else self.config.robot.base_frame
+
+    # -- synchronizing -----------------------------------------------------------------------
+    def build(self, notes: list[str]) -> tuple[dict[str, np.ndarray | None], dict[str, Any]]:
+        ing = self.config.ingest
+        sorted_streams = {role: s.sorted() for role, s in self.streams.items()}
+        for role in ("scan", "cmd", "odom"):
+            if not sorted_streams[role][1]:
+                topic = self.choices[role].topic
+                raise VagnError(f"topic {topic} ({role}) has no usable messages in the bags")
+        scan_ns, scans = sorted_streams["scan"]
+        if ing.rate_hz is None:
+            last = np.r_[scan_ns[1:] != scan_ns[:-1], True]  # equal stamps: keep the last
+            steps = scan_ns[last]
+            duplicates = int((~last).sum())
+            step_source = "scan"
+        else:
+            firsts = [sorted_streams[r][0][0] for r in ("scan", "cmd", "odom")]
+            lasts = [sorted_streams[r][0][-1] for r in ("scan", "cmd", "odom")]
+            steps = uniform_steps(max(firsts), min(lasts), ing.rate_hz)
+            duplicates = 0
+            step_source = f"rate {ing.rate_hz:g} Hz"
+
+        ages = {
+            "scan": ing.max_age.scan_s, "image": ing.max_age.image_s, "cmd": ing.max_age.cmd_s,
+            "odom": ing.max_age.odom_s, "planner_cmd": ing.max_age.planner_cmd_s, "plan": None,
+        }
+        index = {}
+        for role, (stamps, _) in sorted_streams.items():
+            age = ages[role]
+            index[role] = latest_not_newer(stamps, steps, None if age is None else int(age * 1e9))
+        required = [r for r in ("scan", "odom", "cmd", "image", "plan") if r in index]
+        dropped: dict[str, int] = {"total": 0}
+        keep = np.ones(len(steps), dtype=bool)
+        for role in required:
+            missing = index[role] < 0
+            dropped[f"no_{role}"] = int(missing.sum())
+            keep &= ~missing
+        dropped["duplicate_time"] = duplicates
+        dropped["total"] = int((~keep).sum()) + duplicates
+        if not keep.any():
+            reasons = ", ".join(f"{k} {v}" for k, v in dropped.items() if k != "total" and v)
+            raise VagnError(
+                f"the bags give zero usable steps ({len(steps) + duplicates} candidate steps "
+                f"dropped: {reasons}); check the topics or raise ingest.max_age"
+            )
+        steps = steps[keep]
+        index = {role: idx[keep] for role, idx in index.items()}
+        n = len(steps)
+
+        ranges = np.stack([scans[i] for i in index["scan"]]).astype(np.float32)
+        odom = np.asarray([sorted_streams["odom"][1][i] for i in index["odom"]], dtype=np.float64)
+        pose, velocity = odom[:, :3], odom[:, 3:]
+        command = np.asarray([sorted_streams["cmd"][1][i] for i in index["cmd"]], dtype=np.float64)
+        planner_command = np.full((n, 2), np.nan)
+        if "planner_cmd" in index:
+            pc_payloads = sorted_streams["planner_cmd"][1]
+            for k, i in enumerate(index["planner_cmd"]):
+                if i >= 0:
+                    planner_command[k] = pc_payloads[i]
+        images = self._images(sorted_streams, index) if "image" in index else None
+        plan_offsets, plan_points, local_goals, plan_source = self._plans(
+            sorted_streams, index, steps, pose, notes
+        )
+        mounting = self._mounting(steps[0], notes)
+        assert self.scan_geometry is not None
+        g = self.scan_geometry
+        period = np.median(np.diff(steps)) / 1e9 if n > 1 else 0.0
+        manifest: dict[str, Any] = {
+            "format_version": FORMAT_VERSION,
+            "created_by": f"vagn {__version__}",
+            "num_steps": n,
+            "rate_hz": (1.0 / period) if period > 0 else 0.0,
+            "step_source": step_source,
+            "start_ns": int(steps[0]),
+            "end_ns": int(steps[-1]),
+            "image_size": list(ing.image_size) if images is not None else None,
+            "has_images": images is not None,
+            "has_planner_cmd": bool(np.isfinite(planner_command).any()),
+            "topics": self._topic_manifest(),
+            "frames": {
+                "odom": self.odom_frames[0] if self.odom_frames else None,
+                "base": self._base_frame(),
+                "plan": self.plan_frame,
+            },
+            "scan": {
+                "source": self.scan_kind,
+                "frame_id": g.frame_id,
+                "num_beams": g.num_beams,
+                "angle_min_rad": g.angle_min_rad,
+                "angle_increment_rad": g.angle_increment_rad,
+                "range_min_m": g.range_min_m,
+                "range_max_m": g.range_max_m,
+                "invalid_readings": "+inf: NaN, inf and out-of-range readings mark no obstacle "
+                "(as costmap_2d with inf_is_valid false)",
+                "mounting": mounting,
+            },
+            "plan_source": plan_source,
+            "plan_clip_radius_m": self.config.local_costmap.plan_clip_radius_m,
+            "local_goal_lookahead_m": ing.local_goal_lookahead_m,
+            "dropped_steps": dropped,
+            "skipped_messages": {
+                role: s.invalid for role, s in self.streams.items() if s.invalid
+            },
+            "notes": notes,
+            "config": self.config.to_dict(),
+        }
+        arrays: dict[str, np.ndarray | None] = {
+            "stamp_ns": steps, "scan_ranges": ranges, "pose": pose, "velocity": velocity,
+            "command": command, "planner_command": planner_command, "local_goal": local_goals,
+            "plan_offsets": plan_offsets, "plan_points": plan_points, "images": images,
+        }
+        return arrays, manifest
+
+    def _topic_manifest(self) -> dict[str, Any]:
+        out = {}
+        for role, ch in self.choices.items():
+            s = self.streams[role]
+            if role in ("cmd", "planner_cmd") and ch.msgtypes == (c.TWIST_TYPE,):
+                stamp = "record"
+            else:
+                stamp = "header"
+                if s.unstamped:
+                    stamp += f" (record time for {s.unstamped} unstamped messages)"
+            entry = {"topic": ch.topic, "type": "/".join(ch.msgtypes), "stamp": stamp,
+                     "messages": len(s.stamps), "chosen": ch.why}
+            if role == "image":
+                entry["encodings"] = dict(self.image_encodings)
+            out[role] = entry
+        return out
+
+    def _images(self, streams: dict[str, tuple[np.ndarray, list[Any]]],
+                index: dict[str, np.ndarray]) -> np.ndarray:
+        size = self.config.ingest.image_size
+        topic = self.choices["image"].topic
+        payloads = streams["image"][1]
+        out = np.empty((len(index["image"]), size[0], size[1], 3), dtype=np.uint8)
+        decoded: dict[int, np.ndarray] = {}
+        for k, i in enumerate(index["image"]):
+            kind, data = payloads[i]
+            if kind == "rgb":
+                out[k] = data
+            else:
+                if i not in decoded:
+                    decoded = {i: c.compressed_rgb(_Compressed(data), size, topic)}
+                out[k] = decoded[i]
+        return out
+
+    def _plans(
+        self,
+        streams: dict[str, tuple[np.ndarray, list[Any]]],
+        index: dict[str, np.ndarray],
+        steps: np.ndarray,
+        pose: np.ndarray,
+        notes: list[str],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+        radius = self.config.local_costmap.plan_clip_radius_m
+        lookahead = self.config.ingest.local_goal_lookahead_m
+        odom_frame = self.odom_frames[0] if self.odom_frames else ""
+        if "plan" in index:
+            payloads = streams["plan"][1]
+            source = f"topic {self.choices['plan'].topic}"
+        else:
+            odom_ns, odom_values = streams["odom"]
+            trajectory = np.asarray(odom_values, dtype=np.float64)[:, :3]
+            payloads = [(odom_frame, trajectory)]
+            source = "demonstrated_trajectory (the bags have no Path topic)"
+            notes.append("no plan topic: the demonstrated trajectory is used as the global plan")
+        plan_index = index.get("plan", np.zeros(len(steps), dtype=np.int64))
+        offsets = np.zeros(len(steps) + 1, dtype=np.int64)
+        chunks: list[np.ndarray] = []
+        goals = np.zeros((len(steps), 2))
+        for k, (i, stamp) in enumerate(zip(plan_index, steps)):
+            frame, poses = payloads[i]
+            self.plan_frame = frame or odom_frame
+            if frame and odom_frame and frame != odom_frame:
+                poses = self._to_frame(poses, odom_frame, frame, int(stamp))
+            clipped = clip_plan(poses, (pose[k, 0], pose[k, 1]), radius)
+            chunks.append(clipped)
+            offsets[k + 1] = offsets[k] + len(clipped)
+            goals[k] = local_goal(clipped, (pose[k, 0], pose[k, 1], pose[k, 2]), lookahead)
+        points = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+        return offsets, points.reshape(-1, 3), goals, source
+
+    def _to_frame(self, poses: np.ndarray, target: str, source: str, stamp: int) -> np.ndarray:
+        if not self.tf.can_transform(target, source):
+            raise VagnError(
+                f"the plan is in frame '{source}' but the bags have no transform "
+                f"'{source}'→'{target}' (e.g. amcl's map→odom on /tf)"
+            )
+        m = self.tf.lookup(target, source, stamp)
+        yaw = math.atan2(m[1, 0], m[0, 0])
+        xy = poses[:, :2] @ m[:2, :2].T + m[:2, 3]
+        return np.column_stack([xy, poses[:, 2] + yaw])
+
+    def _mounting(self, stamp: int, notes: list[str]) -> dict[str, Any]:
+        assert self.scan_geometry is not None
+        base, laser = self._base_frame(), self.scan_geometry.frame_id.lstrip("/")
+        if laser and laser != base and self.tf.can_transform(base, laser):
+            m = self.tf.lookup(base, laser, stamp)
+            q = _matrix_to_quat(m[:3, :3])
+            return {"translation": m[:3, 3].tolist(), "rotation_xyzw": q.tolist(),
+                    "source": f"tf {base}→{laser}"}
+        if laser and laser != base:
+            notes.append(f"no transform {base}→{laser} in the bags: the laser is taken at the robot's centre")
+        return {"translation": [0.0, 0.0, 0.0], "rotation_xyzw": [0.0, 0.0, 0.0, 1.0],
+                "source": "identity" if laser != base else f"scan is in {base}"}
+
+
+@dataclass
+class _Compressed:
+    data: np.ndarray
+    format: str = "jpeg/png"
+
+
+def _matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    return np.asarray(Rotation.from_matrix(r).as_quat())  # x, y, z, w

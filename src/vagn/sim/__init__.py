@@ -1,0 +1,1 @@
+"""The built-in simulator: courses, sensors, the demonstrator, and writing real bags."""

@@ -1,0 +1,148 @@
+"""Writing real ROS bags (ROS1 `.bag`, ROS2 sqlite3 / mcap directories, standalone `.mcap`).
+
+The simulator, the sample recording and the tests all write through `BagWriter`, which takes
+messages built with `vagn.sim.messages` for the typestore of the bag's ROS version and serializes
+them with rosbags (ROS1 / CDR) into rosbags' or mcap's writers.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+from mcap.writer import Writer as McapWriter
+from rosbags.rosbag1 import Writer as Ros1Writer
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Ros2Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+Storage = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"]
+STORAGES: tuple[Storage, ...] = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2")
+
+# Debian/Noetic's tf2_msgs and the old tf message; rosbags' Noetic store lacks both.
+_ROS1_EXTRA_TYPES = {
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms",
+    "tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms",
+}
+
+
+def ros1_typestore() -> Typestore:
+    """ROS1 Noetic's message types, with tf2_msgs/TFMessage and tf/tfMessage added."""
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types: dict[str, Any] = {}
+    for name, text in _ROS1_EXTRA_TYPES.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def ros2_typestore() -> Typestore:
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def typestore_for(storage: Storage) -> Typestore:
+    return ros1_typestore() if storage in ("ros1", "mcap-ros1") else ros2_typestore()
+
+
+class BagWriter:
+    """Write messages to a new bag of the given storage kind.
+
+    `store_definitions=False` writes a ROS2 sqlite3 bag without message definitions, as
+    Humble-era rosbag2 did.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        storage: Storage,
+        *,
+        typestore: Typestore | None = None,
+        store_definitions: bool = True,
+    ) -> None:
+        if storage not in STORAGES:
+            raise ValueError(f"unknown storage {storage!r}; choose one of {STORAGES}")
+        self.path = Path(path)
+        self.storage = storage
+        self.typestore = typestore or typestore_for(storage)
+        self.store_definitions = store_definitions
+        self._topics: dict[tuple[str, str], Any] = {}
+        self._ros1 = storage in ("ros1", "mcap-ros1")
+        self._writer: Any
+        self._mcap_stream: Any = None
+        if storage == "ros1":
+            self._writer = Ros1Writer(self.path)
+            self._writer.open()
+        elif storage in ("ros2-sqlite3", "ros2-mcap"):
+            plugin = StoragePlugin.SQLITE3 if storage == "ros2-sqlite3" else StoragePlugin.MCAP
+            self._writer = Ros2Writer(self.path, version=9, storage_plugin=plugin)
+            self._writer.open()
+        else:
+            self._mcap_stream = self.path.open("wb")
+            self._writer = McapWriter(self._mcap_stream)
+            self._writer.start(profile="ros1" if self._ros1 else "ros2", library="vagn")
+            self._schemas: dict[str, int] = {}
+
+    def add_topic(self, topic: str, msgtype: str) -> Any:
+        """Register a connection (topic, type); a topic may get several connections."""
+        key = (topic, msgtype)
+        if key in self._topics:
+            return self._topics[key]
+        if self.storage == "ros1":
+            conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+        elif self.storage in ("ros2-sqlite3", "ros2-mcap"):
+            conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+        else:
+            if msgtype not in self._schemas:
+                text, _ = self.typestore.generate_msgdef(msgtype, ros_version=1 if self._ros1 else 2)
+                self._schemas[msgtype] = self._writer.register_schema(
+                    name=msgtype.replace("/msg/", "/") if self._ros1 else msgtype,
+                    encoding="ros1msg" if self._ros1 else "ros2msg",
+                    data=text.encode(),
+                )
+            conn = self._writer.register_channel(
+                topic=topic,
+                message_encoding="ros1" if self._ros1 else "cdr",
+                schema_id=self._schemas[msgtype],
+            )
+        self._topics[key] = conn
+        return conn
+
+    def write(self, topic: str, stamp_ns: int, message: Any) -> None:
+        """Write one message with record time `stamp_ns` (the connection is added on first use)."""
+        msgtype = message.__msgtype__
+        conn = self.add_topic(topic, msgtype)
+        if self._ros1:
+            data = self.typestore.serialize_ros1(message, msgtype)
+        else:
+            data = self.typestore.serialize_cdr(message, msgtype)
+        if self._mcap_stream is not None:
+            self._writer.add_message(
+                channel_id=conn, log_time=stamp_ns, data=bytes(data), publish_time=stamp_ns
+            )
+        else:
+            self._writer.write(conn, stamp_ns, data)
+
+    def close(self) -> None:
+        if self._mcap_stream is not None:
+            self._writer.finish()
+            self._mcap_stream.close()
+        else:
+            self._writer.close()
+        if self.storage == "ros2-sqlite3" and not self.store_definitions:
+            for db in self.path.glob("*.db3"):
+                with sqlite3.connect(db) as con:
+                    con.execute("DELETE FROM message_definitions")
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
