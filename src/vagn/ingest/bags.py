@@ -158,7 +158,8 @@ class BagFile:
                 f"{self.path}: truncated ROS1 bag (it has no index); "
                 "`rosbag reindex` from ROS can repair it"
             )
-        return f"{self.path}: truncated or corrupted bag ({_describe(err)})"
+        hint = "; `rosbag reindex` from ROS may repair it" if self.storage == "ros1" else ""
+        return f"{self.path}: truncated or corrupted bag ({_describe(err)}){hint}"
 
     def _open_rosbags(self) -> None:
         reader = Ros1Reader(self.path) if self.storage == "ros1" else Ros2Reader(self.path)

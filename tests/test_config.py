@@ -1,0 +1,49 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vagn.config import DEFAULT_CONFIG, Config
+from vagn.errors import VagnError
+
+
+def test_the_shipped_config_is_the_defaults() -> None:
+    loaded = Config.from_yaml(DEFAULT_CONFIG)
+    assert {**loaded.to_dict(), "source": ""} == {**Config().to_dict(), "source": ""}
+    assert loaded.local_costmap.plan_clip_radius_m == 5.0
+    assert len(loaded.robot.footprint) == 4
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("robot:\n  nmae: x\n", "unknown key 'robot.nmae'"),
+        ("ingest:\n  max_age:\n    scan: 1\n", "unknown key 'ingest.max_age.scan'"),
+        ("ingest:\n  rate_hz: fast\n", "'ingest.rate_hz' must be a number"),
+        ("ingest:\n  image_size: [96]\n", "'ingest.image_size' must have 2 entries"),
+        ("ingest:\n  image_size: [2, 2]\n", "at least 8×8"),
+        ("robot:\n  footprint: [[0, 0], [1, 1]]\n", "at least 3 points"),
+        ("topics: [1, 2]\n", "'topics' must be a mapping"),
+        ("a: [\n", "not valid YAML"),
+        ("planner: {}\n", "unknown key 'planner'"),
+    ],
+)
+def test_bad_configs_name_the_key(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(VagnError, match=message) as err:
+        Config.from_yaml(path)
+    assert "c.yaml" in str(err.value)
+
+
+def test_partial_config_keeps_defaults_and_overrides(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("topics:\n  scan: /front/scan\ningest:\n  max_age:\n    cmd_s: 1.0\n")
+    cfg = Config.from_yaml(path)
+    assert cfg.topics.scan == "/front/scan" and cfg.ingest.max_age.cmd_s == 1.0
+    assert cfg.ingest.max_age.scan_s == 0.2
+    cfg2 = cfg.with_overrides(topics={"scan": None, "odom": "/odometry/filtered"})
+    assert cfg2.topics.scan == "/front/scan" and cfg2.topics.odom == "/odometry/filtered"
+    with pytest.raises(VagnError, match="config not found"):
+        Config.from_yaml(tmp_path / "none.yaml")
