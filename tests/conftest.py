@@ -20,7 +20,13 @@ T0 = 1_700_000_000 * 10**9
 MS = 1_000_000
 Builder = Callable[[Any], Any]  # typestore → message
 
-SUFFIX = {"ros1": ".bag", "ros2-sqlite3": "", "ros2-mcap": "", "mcap-ros1": ".mcap", "mcap-ros2": ".mcap"}
+SUFFIX = {
+    "ros1": ".bag",
+    "ros2-sqlite3": "",
+    "ros2-mcap": "",
+    "mcap-ros1": ".mcap",
+    "mcap-ros2": ".mcap",
+}
 
 
 @dataclass
@@ -74,25 +80,44 @@ def basic_events(
 ) -> Events:
     ev = Events()
     if laser_tf:
-        ev.add("/tf_static", T0, lambda ts: m.tf_message(
-            ts, [m.transform_stamped(ts, T0, "base_link", "laser", (0.1, 0.0, 0.2))]))
+        ev.add(
+            "/tf_static",
+            T0,
+            lambda ts: m.tf_message(
+                ts, [m.transform_stamped(ts, T0, "base_link", "laser", (0.1, 0.0, 0.2))]
+            ),
+        )
 
     def every(hz: float, offset_ms: int = 0) -> list[int]:
         n = int(duration_s * hz)
         return [T0 + offset_ms * MS + int(round(i * 1e9 / hz)) for i in range(n)]
 
     for t in every(odom_hz):
-        ev.add("/odom", t, lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", odom_pose(t), (0.5, 0.0, 0.05)))
+        ev.add(
+            "/odom",
+            t,
+            lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", odom_pose(t), (0.5, 0.0, 0.05)),
+        )
     for t in every(cmd_hz, 3):
         ev.add(cmd_topic, t, lambda ts, t=t: m.twist(ts, *cmd_value(t)))
     for t in every(scan_hz, 7):
-        ev.add("/scan", t, lambda ts, t=t: m.laser_scan(ts, t, "laser", scan_ranges(t), -math.pi, 2 * math.pi / 90, 0.1, 10.0))
+        ev.add(
+            "/scan",
+            t,
+            lambda ts, t=t: m.laser_scan(
+                ts, t, "laser", scan_ranges(t), -math.pi, 2 * math.pi / 90, 0.1, 10.0
+            ),
+        )
     if image_hz:
         for k, t in enumerate(every(image_hz, 5)):
             img = np.full((24, 32, 3), (k * 7) % 256, dtype=np.uint8)
             img[:, :, 1] = 100
             img[:, :16, 2] = 200
-            ev.add("/camera/image_raw", t, lambda ts, t=t, img=img: m.image(ts, t, "camera", img, image_encoding))
+            ev.add(
+                "/camera/image_raw",
+                t,
+                lambda ts, t=t, img=img: m.image(ts, t, "camera", img, image_encoding),
+            )
     if plan:
         xs = np.linspace(0.0, 8.0, 161)
         poses = np.column_stack([xs, 0.2 * xs, np.full_like(xs, math.atan(0.2))])

@@ -115,13 +115,19 @@ def test_nan_scan_ranges_are_no_obstacle_not_an_error(tmp_path: Path) -> None:
     ev.drop(lambda topic, t: topic == "/scan")
     ranges = np.full(90, np.nan, dtype=np.float32)
     ranges[::2] = np.inf
-    ev.add("/scan", T0 + 500_000_000, lambda ts: m.laser_scan(ts, T0 + 500_000_000, "laser", ranges, -3.1, 0.07, 0.1, 10))
+    ev.add(
+        "/scan",
+        T0 + 500_000_000,
+        lambda ts: m.laser_scan(ts, T0 + 500_000_000, "laser", ranges, -3.1, 0.07, 0.1, 10),
+    )
     r = run_vagn("ingest", ev.write(tmp_path / "nan.bag"), "--out", tmp_path / "demo")
     assert r.returncode == 0, r.stderr
     assert np.isinf(Demo.load(tmp_path / "demo").scan_ranges).all()
 
 
-def test_existing_output_needs_force_and_survives_a_failed_run(tmp_path: Path, good_bag: Path) -> None:
+def test_existing_output_needs_force_and_survives_a_failed_run(
+    tmp_path: Path, good_bag: Path
+) -> None:
     out = tmp_path / "demo"
     assert run_vagn("ingest", good_bag, "--out", out).returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
@@ -153,7 +159,11 @@ def test_bad_image_size_flag(tmp_path: Path, good_bag: Path) -> None:
 def test_info_on_bags_and_demos(tmp_path: Path, good_bag: Path) -> None:
     r = run_vagn("info", good_bag)
     assert r.returncode == 0
-    assert "storage: ros1" in r.stdout and "/scan" in r.stdout and "sensor_msgs/msg/LaserScan" in r.stdout
+    assert (
+        "storage: ros1" in r.stdout
+        and "/scan" in r.stdout
+        and "sensor_msgs/msg/LaserScan" in r.stdout
+    )
     assert run_vagn("ingest", good_bag, "--out", tmp_path / "demo").returncode == 0
     r = run_vagn("info", tmp_path / "demo")
     assert r.returncode == 0 and "steps: 20" in r.stdout

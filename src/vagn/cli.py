@@ -39,24 +39,38 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise VagnError(f"--image-size must look like 96x120 (height x width), got '{text}'") from None
+        raise VagnError(
+            f"--image-size must look like 96x120 (height x width), got '{text}'"
+        ) from None
     return h, w
 
 
 @app.command()
 def ingest(
-    bags: Annotated[list[Path], typer.Argument(help="ROS1 .bag files, ROS2 bag directories or .mcap files")],
+    bags: Annotated[
+        list[Path], typer.Argument(help="ROS1 .bag files, ROS2 bag directories or .mcap files")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="demo directory to write")],
     config: ConfigOpt = None,
-    rate: Annotated[Optional[float], typer.Option("--rate", help="step rate in Hz (default: one step per scan)")] = None,  # noqa: UP045
-    image_size: Annotated[Optional[str], typer.Option("--image-size", help="stored image size HxW, e.g. 96x120")] = None,  # noqa: UP045
+    rate: Annotated[
+        float | None, typer.Option("--rate", help="step rate in Hz (default: one step per scan)")
+    ] = None,
+    image_size: Annotated[
+        str | None, typer.Option("--image-size", help="stored image size HxW, e.g. 96x120")
+    ] = None,
     scan_topic: Annotated[Optional[str], typer.Option("--scan-topic")] = None,  # noqa: UP045
     image_topic: Annotated[Optional[str], typer.Option("--image-topic")] = None,  # noqa: UP045
-    cmd_topic: Annotated[Optional[str], typer.Option("--cmd-topic", help="the human's (teleop) command")] = None,  # noqa: UP045
+    cmd_topic: Annotated[
+        str | None, typer.Option("--cmd-topic", help="the human's (teleop) command")
+    ] = None,
     odom_topic: Annotated[Optional[str], typer.Option("--odom-topic")] = None,  # noqa: UP045
     plan_topic: Annotated[Optional[str], typer.Option("--plan-topic")] = None,  # noqa: UP045
-    planner_cmd_topic: Annotated[Optional[str], typer.Option("--planner-cmd-topic", help="move_base's own command")] = None,  # noqa: UP045
-    force: Annotated[bool, typer.Option("--force", help="replace an existing demo directory")] = False,
+    planner_cmd_topic: Annotated[
+        str | None, typer.Option("--planner-cmd-topic", help="move_base's own command")
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="replace an existing demo directory")
+    ] = False,
 ) -> None:
     """Read bags into a synchronized demo dataset.
 
@@ -65,26 +79,42 @@ def ingest(
     from vagn.ingest import ingest as run_ingest
 
     cfg = Config.from_yaml(config).with_overrides(
-        topics={"scan": scan_topic, "image": image_topic, "cmd": cmd_topic, "odom": odom_topic,
-                "plan": plan_topic, "planner_cmd": planner_cmd_topic},
+        topics={
+            "scan": scan_topic,
+            "image": image_topic,
+            "cmd": cmd_topic,
+            "odom": odom_topic,
+            "plan": plan_topic,
+            "planner_cmd": planner_cmd_topic,
+        },
         ingest={"rate_hz": rate, "image_size": _parse_size(image_size)},
     )
     cfg.ingest.validate(cfg.source)
     with Progress(
-        TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("msgs"),
-        TimeRemainingColumn(), console=err_console, transient=True,
+        TextColumn("ingest"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("msgs"),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
         disable=not err_console.is_terminal,
     ) as bar:
         task = bar.add_task("ingest", total=None)
         result = run_ingest(
-            bags, out, cfg, force=force,
+            bags,
+            out,
+            cfg,
+            force=force,
             progress=lambda n: bar.advance(task, n),
             on_total=lambda total: bar.update(task, total=total),
         )
     for note in result.notes:
         err_console.print(f"[dim]{note}[/dim]", highlight=False)
     dropped = result.dropped.get("total", 0)
-    out_console.print(f"wrote {result.out}: {result.num_steps} steps ({dropped} dropped)", highlight=False)
+    out_console.print(
+        f"wrote {result.out}: {result.num_steps} steps ({dropped} dropped)", highlight=False
+    )
 
 
 @app.command()

@@ -217,7 +217,9 @@ def _coerce(hint: Any, value: Any, where: str, key: str) -> Any:
             return tuple(_coerce(args[0], v, where, f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             raise VagnError(f"{where}: '{key}' must have {len(args)} entries, got {len(value)}")
-        return tuple(_coerce(a, v, where, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(
+            _coerce(a, v, where, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value))
+        )
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise VagnError(f"{where}: '{key}' must be a number, got {value!r}")

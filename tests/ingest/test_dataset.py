@@ -16,7 +16,11 @@ from vagn.ingest import Demo, ingest
 
 @pytest.fixture
 def demo_dir(tmp_path: Path, small_config: Path) -> Path:
-    ingest([basic_events(2.0).write(tmp_path / "a.bag")], tmp_path / "demo", Config.from_yaml(small_config))
+    ingest(
+        [basic_events(2.0).write(tmp_path / "a.bag")],
+        tmp_path / "demo",
+        Config.from_yaml(small_config),
+    )
     return tmp_path / "demo"
 
 
@@ -26,7 +30,16 @@ def test_load_roundtrip(demo_dir: Path) -> None:
     assert demo.time_s[0] == 0.0 and demo.time_s[-1] == pytest.approx(1.9)
     assert demo.images is not None and demo.images.shape == (20, 12, 16, 3)
     m = demo.manifest
-    for key in ("format_version", "num_steps", "sources", "topics", "rate_hz", "image_size", "dropped_steps", "config"):
+    for key in (
+        "format_version",
+        "num_steps",
+        "sources",
+        "topics",
+        "rate_hz",
+        "image_size",
+        "dropped_steps",
+        "config",
+    ):
         assert key in m
     assert len(m["sources"][0]["sha256"]) == 64 and m["sources"][0]["storage"] == "ros1"
     assert m["config"]["ingest"]["image_size"] == [12, 16]
@@ -40,7 +53,11 @@ def corrupt(demo_dir: Path, name: str, value: np.ndarray) -> None:
 @pytest.mark.parametrize(
     ("name", "make", "message"),
     [
-        ("pose", lambda a: np.where(np.arange(len(a))[:, None] == 3, np.nan, a), "pose.npy: contains NaN"),
+        (
+            "pose",
+            lambda a: np.where(np.arange(len(a))[:, None] == 3, np.nan, a),
+            "pose.npy: contains NaN",
+        ),
         ("command", lambda a: a[:-1], "command.npy: shape"),
         ("stamp_ns", lambda a: a[::-1].copy(), "not strictly increasing"),
         ("scan_ranges", lambda a: a.astype(np.float64), "dtype float64"),

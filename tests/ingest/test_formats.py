@@ -35,7 +35,9 @@ def test_every_storage_gives_identical_arrays(demos: dict[str, Demo]) -> None:
         assert demo.manifest["sources"][0]["storage"] == storage
         for name in ARRAYS:
             a, b = getattr(ref, name), getattr(demo, name)
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f"{storage}: {name}")
+            np.testing.assert_array_equal(
+                np.asarray(a), np.asarray(b), err_msg=f"{storage}: {name}"
+            )
 
 
 def test_sample_demo_content(demos: dict[str, Demo]) -> None:

@@ -48,10 +48,20 @@ def test_jittered_out_of_order_stamps(tmp_path: Path) -> None:
         stamp = T0 + i * 100 * MS + int(rng.integers(-20, 20)) * MS
         scan_stamps.append(stamp)
         record = T0 + i * 100 * MS + int(rng.integers(0, 300)) * MS  # late and shuffled
-        ev.add("/scan", record, lambda ts, s=stamp: m.laser_scan(ts, s, "base_link", np.full(10, 3.0), -1.0, 0.2, 0.1, 10.0))
+        ev.add(
+            "/scan",
+            record,
+            lambda ts, s=stamp: m.laser_scan(
+                ts, s, "base_link", np.full(10, 3.0), -1.0, 0.2, 0.1, 10.0
+            ),
+        )
     for i in range(0, 2200, 10):
         t = T0 + i * MS
-        ev.add("/odom", t, lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", odom_pose(t), (0.5, 0, 0)))
+        ev.add(
+            "/odom",
+            t,
+            lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", odom_pose(t), (0.5, 0, 0)),
+        )
         ev.add("/cmd_vel", t + 1, lambda ts, t=t: m.twist(ts, *cmd_value(t + 1)))
     demo = load([ev.write(tmp_path / "j.bag")], tmp_path / "demo")
     assert demo.stamp_ns.tolist() == sorted(scan_stamps)
@@ -95,7 +105,11 @@ def test_several_bags_are_concatenated_in_time_order(tmp_path: Path) -> None:
     whole = load([ev.write(tmp_path / "whole.bag")], tmp_path / "d_whole")
     first, second = Events(), Events()
     for item in ev.items:
-        (first if item[1] < T0 + 1500 * MS or item[0] == "/tf_static" or item[0].endswith("plan") else second).items.append(item)
+        (
+            first
+            if item[1] < T0 + 1500 * MS or item[0] == "/tf_static" or item[0].endswith("plan")
+            else second
+        ).items.append(item)
     a = first.write(tmp_path / "part1.bag")
     b = second.write(tmp_path / "part2.db3", "ros2-sqlite3")  # even of another storage kind
     parts = load([b, a], tmp_path / "d_parts")
@@ -135,7 +149,11 @@ def test_several_candidates_take_the_conventional_name(tmp_path: Path) -> None:
     ev = basic_events(2.0)
     for i in range(100):
         t = T0 + i * 20 * MS
-        ev.add("/odometry/filtered", t, lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", (9, 9, 0), (0, 0, 0)))
+        ev.add(
+            "/odometry/filtered",
+            t,
+            lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", (9, 9, 0), (0, 0, 0)),
+        )
     result = ingest([ev.write(tmp_path / "o.bag")], tmp_path / "demo", Config.from_yaml())
     assert result.topics["odom"].topic == "/odom"
     assert any("odom: chose /odom" in note for note in result.notes)
@@ -151,13 +169,22 @@ def test_ambiguous_topics_without_a_conventional_name_list_the_candidates(tmp_pa
     with pytest.raises(VagnError, match=r"/gps/odom, /wheel/odom; choose one with --odom-topic"):
         ingest([ev.write(tmp_path / "amb.bag")], tmp_path / "demo", Config.from_yaml())
     cfg = Config.from_yaml().with_overrides(topics={"odom": "/wheel/odom"})
-    assert ingest([tmp_path / "amb.bag"], tmp_path / "demo", cfg).topics["odom"].topic == "/wheel/odom"
+    assert (
+        ingest([tmp_path / "amb.bag"], tmp_path / "demo", cfg).topics["odom"].topic == "/wheel/odom"
+    )
 
 
 def test_plan_in_the_map_frame_is_brought_into_odom(tmp_path: Path) -> None:
     ev = basic_events(2.0, plan_frame="map")
     yaw = 0.3
-    tf = lambda ts, t: m.tf_message(ts, [m.transform_stamped(ts, t, "map", "odom", (1.0, -2.0, 0.0), (0, 0, math.sin(yaw / 2), math.cos(yaw / 2)))])  # noqa: E731
+    tf = lambda ts, t: m.tf_message(
+        ts,
+        [
+            m.transform_stamped(
+                ts, t, "map", "odom", (1.0, -2.0, 0.0), (0, 0, math.sin(yaw / 2), math.cos(yaw / 2))
+            )
+        ],
+    )
     for i in range(25):
         ev.add("/tf", T0 + i * 100 * MS, lambda ts, t=T0 + i * 100 * MS: tf(ts, t))
     demo = load([ev.write(tmp_path / "map.bag")], tmp_path / "demo")
@@ -200,8 +227,20 @@ def test_without_a_camera_the_demo_says_so(tmp_path: Path) -> None:
 
 def test_laser_mounting_from_old_tf_messages_beside_tf2(tmp_path: Path) -> None:
     ev = basic_events(2.0, laser_tf=False)
-    ev.add("/tf_static", T0, lambda ts: m.tf_message(ts, [m.transform_stamped(ts, T0, "base_link", "laser", (0.3, 0.1, 0.0), (0, 0, 1, 0))], "tf/msg/tfMessage"))
-    ev.add("/tf", T0, lambda ts: m.tf_message(ts, [m.transform_stamped(ts, T0, "odom", "base_link", (0, 0, 0))]))
+    ev.add(
+        "/tf_static",
+        T0,
+        lambda ts: m.tf_message(
+            ts,
+            [m.transform_stamped(ts, T0, "base_link", "laser", (0.3, 0.1, 0.0), (0, 0, 1, 0))],
+            "tf/msg/tfMessage",
+        ),
+    )
+    ev.add(
+        "/tf",
+        T0,
+        lambda ts: m.tf_message(ts, [m.transform_stamped(ts, T0, "odom", "base_link", (0, 0, 0))]),
+    )
     demo = load([ev.write(tmp_path / "oldtf.bag")], tmp_path / "demo")
     mount = demo.manifest["scan"]["mounting"]
     assert mount["translation"] == pytest.approx([0.3, 0.1, 0.0])
@@ -238,7 +277,9 @@ def test_several_connections_for_one_topic(tmp_path: Path) -> None:
     assert demo.manifest["topics"]["cmd"]["messages"] == 40
 
 
-def test_custom_types_are_ignored_and_undefined_ros2_types_use_the_distro_store(tmp_path: Path) -> None:
+def test_custom_types_are_ignored_and_undefined_ros2_types_use_the_distro_store(
+    tmp_path: Path,
+) -> None:
     from rosbags.typesys import get_types_from_msg
 
     from vagn.sim.bagwrite import ros2_typestore
@@ -247,7 +288,11 @@ def test_custom_types_are_ignored_and_undefined_ros2_types_use_the_distro_store(
     ts.register(get_types_from_msg("float64 level\nstring note", "acme_msgs/msg/Battery"))
     ev = basic_events(2.0)
     for i in range(5):
-        ev.add("/battery", T0 + i * 100 * MS, lambda ts: ts.types["acme_msgs/msg/Battery"](level=0.5, note="ok"))
+        ev.add(
+            "/battery",
+            T0 + i * 100 * MS,
+            lambda ts: ts.types["acme_msgs/msg/Battery"](level=0.5, note="ok"),
+        )
     bag = ev.write(tmp_path / "humble", "ros2-sqlite3", typestore=ts, store_definitions=False)
     demo = load([bag], tmp_path / "demo")
     assert demo.num_steps == 20
@@ -270,7 +315,11 @@ def test_nan_odometry_messages_are_skipped_and_counted(tmp_path: Path) -> None:
     ev = basic_events(2.0)
     for i in range(3):
         t = T0 + (500 + i * 20) * MS + 1
-        ev.add("/odom", t, lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", (math.nan, 0, 0), (0, 0, 0)))
+        ev.add(
+            "/odom",
+            t,
+            lambda ts, t=t: m.odometry(ts, t, "odom", "base_link", (math.nan, 0, 0), (0, 0, 0)),
+        )
     demo = load([ev.write(tmp_path / "nan.bag")], tmp_path / "demo")
     assert demo.manifest["skipped_messages"] == {"odom": 3}
     assert np.isfinite(demo.pose).all()
@@ -296,13 +345,23 @@ def _zero_stamp(msg: object) -> object:
 def test_pointcloud_becomes_a_scan_in_the_height_band(tmp_path: Path) -> None:
     ev = basic_events(1.0)
     ev.drop(lambda topic, t: topic == "/scan")
-    ev.add("/tf_static", T0, lambda ts: m.tf_message(ts, [m.transform_stamped(ts, T0, "base_link", "velodyne", (0.0, 0.0, 0.4))]))
+    ev.add(
+        "/tf_static",
+        T0,
+        lambda ts: m.tf_message(
+            ts, [m.transform_stamped(ts, T0, "base_link", "velodyne", (0.0, 0.0, 0.4))]
+        ),
+    )
     # a wall 2 m ahead at ground level, and an overhang at 1.5 m above base (outside the band)
     wall = np.array([[2.0, y, z] for y in np.linspace(-0.5, 0.5, 11) for z in (-0.35, -0.2)])
     roof = np.array([[1.0, 0.0, 1.1]])
     for i in range(10):
         t = T0 + i * 100 * MS + 7 * MS
-        ev.add("/velodyne_points", t, lambda ts, t=t: m.point_cloud(ts, t, "velodyne", np.vstack([wall, roof])))
+        ev.add(
+            "/velodyne_points",
+            t,
+            lambda ts, t=t: m.point_cloud(ts, t, "velodyne", np.vstack([wall, roof])),
+        )
     demo = load([ev.write(tmp_path / "pc.bag")], tmp_path / "demo")
     s = demo.manifest["scan"]
     assert s["source"] == "pointcloud2" and s["frame_id"] == "base_link"

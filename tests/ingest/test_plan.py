@@ -10,7 +10,9 @@ from hypothesis import strategies as st
 from vagn.ingest.plan import clip_plan, local_goal
 
 
-def transform_global_plan_reference(plan: np.ndarray, robot: tuple[float, float], r: float) -> np.ndarray:
+def transform_global_plan_reference(
+    plan: np.ndarray, robot: tuple[float, float], r: float
+) -> np.ndarray:
     """base_local_planner::transformGlobalPlan's two loops, one point at a time."""
     sq_threshold = r * r
     i, sq = 0, 0.0
@@ -32,9 +34,13 @@ coords = st.floats(-10, 10, allow_nan=False)
 
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.tuples(coords, coords), max_size=40), coords, coords, st.floats(0.5, 6.0))
-def test_clip_plan_matches_transform_global_plan(pts: list[tuple[float, float]], rx: float, ry: float, r: float) -> None:
+def test_clip_plan_matches_transform_global_plan(
+    pts: list[tuple[float, float]], rx: float, ry: float, r: float
+) -> None:
     plan = np.array([(x, y, 0.0) for x, y in pts]).reshape(-1, 3)
-    np.testing.assert_array_equal(clip_plan(plan, (rx, ry), r), transform_global_plan_reference(plan, (rx, ry), r))
+    np.testing.assert_array_equal(
+        clip_plan(plan, (rx, ry), r), transform_global_plan_reference(plan, (rx, ry), r)
+    )
 
 
 def test_clip_keeps_the_first_point_beyond_the_radius() -> None:

@@ -24,7 +24,9 @@ def reference(stream: list[int], steps: list[int], max_age: int | None) -> list[
     st.lists(st.integers(-50, 1100), max_size=30),
     st.one_of(st.none(), st.integers(0, 200)),
 )
-def test_latest_not_newer_matches_reference(stream: list[int], steps: list[int], age: int | None) -> None:
+def test_latest_not_newer_matches_reference(
+    stream: list[int], steps: list[int], age: int | None
+) -> None:
     stream_sorted = np.sort(np.asarray(stream, dtype=np.int64))
     got = latest_not_newer(stream_sorted, np.asarray(steps, dtype=np.int64), age)
     assert got.tolist() == reference(stream_sorted.tolist(), steps, age)

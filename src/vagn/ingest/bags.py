@@ -12,6 +12,7 @@ Every failure of the underlying readers on the file's content becomes a one-line
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from collections import defaultdict
 from collections.abc import Collection, Iterator, Mapping
@@ -195,10 +196,9 @@ class BagFile:
 
     def close(self) -> None:
         if self._reader is not None and self.storage != "mcap-ros1":
-            try:
+            # closing a reader that failed half-way may fail again
+            with contextlib.suppress(Exception):
                 self._reader.close()
-            except Exception:  # closing a reader that failed half-way may fail again
-                pass
         if self._mcap_file is not None:
             self._mcap_file.close()
         self._reader = None
@@ -254,7 +254,9 @@ class BagFile:
         try:
             store.register(types)
         except Exception as err:
-            raise VagnError(f"{self.path}: conflicting message definitions ({_describe(err)})") from None
+            raise VagnError(
+                f"{self.path}: conflicting message definitions ({_describe(err)})"
+            ) from None
         return store
 
     def messages(
@@ -300,7 +302,9 @@ class BagFile:
 
     def _mcap_raw(self, channel_ids: list[int]) -> Iterator[tuple[int, int, bytes]]:
         topics = [c.topic for c in self._conns if c.handle in channel_ids]
-        for _schema, channel, message in self._reader.iter_messages(topics=topics, log_time_order=True):
+        for _schema, channel, message in self._reader.iter_messages(
+            topics=topics, log_time_order=True
+        ):
             if channel.id in channel_ids:
                 yield channel.id, message.log_time, message.data
 

@@ -80,8 +80,11 @@ def ingest(
     opened.sort(key=lambda b: b.start_ns)
     topics = _merge_topics(opened)
     choices = choose_topics(topics, _given_topics(config))
-    notes = [f"{ch.role}: chose {ch.topic} ({ch.why})" for ch in choices.values()
-             if ch.why.startswith("conventional")]
+    notes = [
+        f"{ch.role}: chose {ch.topic} ({ch.why})"
+        for ch in choices.values()
+        if ch.why.startswith("conventional")
+    ]
 
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashing overlaps with reading
         digests = [pool.submit(sha256_of, b.path) for b in opened]
@@ -95,8 +98,13 @@ def ingest(
         for bag in opened:
             reader.read(bag, wanted, progress)
         sources = [
-            {"path": str(b.path.resolve()), "sha256": d.result(), "storage": b.storage,
-             "start_ns": b.start_ns, "end_ns": b.end_ns}
+            {
+                "path": str(b.path.resolve()),
+                "sha256": d.result(),
+                "storage": b.storage,
+                "start_ns": b.start_ns,
+                "end_ns": b.end_ns,
+            }
             for b, d in zip(opened, digests)
         ]
     for b in opened:
@@ -124,8 +132,14 @@ def _merge_topics(bags: list[BagFile]) -> dict[str, TopicInfo]:
 
 def _given_topics(config: Config) -> dict[str, str | None]:
     t = config.topics
-    return {"scan": t.scan, "image": t.image, "cmd": t.cmd, "odom": t.odom, "plan": t.plan,
-            "planner_cmd": t.planner_cmd}
+    return {
+        "scan": t.scan,
+        "image": t.image,
+        "cmd": t.cmd,
+        "odom": t.odom,
+        "plan": t.plan,
+        "planner_cmd": t.planner_cmd,
+    }
 
 
 class _Reader:
@@ -221,11 +235,19 @@ class _Reader:
         xy = xyz[band, :2]
         r = np.hypot(xy[:, 0], xy[:, 1])
         a = np.arctan2(xy[:, 1], xy[:, 0])
-        keep = (r >= pc.range_min_m) & (r <= pc.range_max_m) & (a >= pc.angle_min_rad) & (a <= pc.angle_max_rad)
-        idx = np.minimum(((a[keep] - pc.angle_min_rad) / pc.angle_increment_rad).astype(np.int64), n - 1)
+        keep = (
+            (r >= pc.range_min_m)
+            & (r <= pc.range_max_m)
+            & (a >= pc.angle_min_rad)
+            & (a <= pc.angle_max_rad)
+        )
+        idx = np.minimum(
+            ((a[keep] - pc.angle_min_rad) / pc.angle_increment_rad).astype(np.int64), n - 1
+        )
         np.minimum.at(ranges, idx, r[keep].astype(np.float32))
-        geometry = c.ScanGeometry(target, n, pc.angle_min_rad, pc.angle_increment_rad,
-                                  pc.range_min_m, pc.range_max_m)
+        geometry = c.ScanGeometry(
+            target, n, pc.angle_min_rad, pc.angle_increment_rad, pc.range_min_m, pc.range_max_m
+        )
         return ranges, geometry
 
     def _image(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
@@ -240,7 +262,9 @@ class _Reader:
 
     def _command(self, role: str, topic: str, msgtype: str, record_ns: int, msg: Any) -> None:
         stream = self.streams[role]
-        stamp = self._stamp(stream, msg, record_ns) if msgtype == c.TWIST_STAMPED_TYPE else record_ns
+        stamp = (
+            self._stamp(stream, msg, record_ns) if msgtype == c.TWIST_STAMPED_TYPE else record_ns
+        )
         v, w = c.twist_command(msg, msgtype)
         if not (math.isfinite(v) and math.isfinite(w)):
             stream.invalid += 1
@@ -293,8 +317,12 @@ class _Reader:
             step_source = f"rate {ing.rate_hz:g} Hz"
 
         ages = {
-            "scan": ing.max_age.scan_s, "image": ing.max_age.image_s, "cmd": ing.max_age.cmd_s,
-            "odom": ing.max_age.odom_s, "planner_cmd": ing.max_age.planner_cmd_s, "plan": None,
+            "scan": ing.max_age.scan_s,
+            "image": ing.max_age.image_s,
+            "cmd": ing.max_age.cmd_s,
+            "odom": ing.max_age.odom_s,
+            "planner_cmd": ing.max_age.planner_cmd_s,
+            "plan": None,
         }
         index = {}
         for role, (stamps, _) in sorted_streams.items():
@@ -370,16 +398,21 @@ class _Reader:
             "plan_clip_radius_m": self.config.local_costmap.plan_clip_radius_m,
             "local_goal_lookahead_m": ing.local_goal_lookahead_m,
             "dropped_steps": dropped,
-            "skipped_messages": {
-                role: s.invalid for role, s in self.streams.items() if s.invalid
-            },
+            "skipped_messages": {role: s.invalid for role, s in self.streams.items() if s.invalid},
             "notes": notes,
             "config": self.config.to_dict(),
         }
         arrays: dict[str, np.ndarray | None] = {
-            "stamp_ns": steps, "scan_ranges": ranges, "pose": pose, "velocity": velocity,
-            "command": command, "planner_command": planner_command, "local_goal": local_goals,
-            "plan_offsets": plan_offsets, "plan_points": plan_points, "images": images,
+            "stamp_ns": steps,
+            "scan_ranges": ranges,
+            "pose": pose,
+            "velocity": velocity,
+            "command": command,
+            "planner_command": planner_command,
+            "local_goal": local_goals,
+            "plan_offsets": plan_offsets,
+            "plan_points": plan_points,
+            "images": images,
         }
         return arrays, manifest
 
@@ -393,15 +426,21 @@ class _Reader:
                 stamp = "header"
                 if s.unstamped:
                     stamp += f" (record time for {s.unstamped} unstamped messages)"
-            entry = {"topic": ch.topic, "type": "/".join(ch.msgtypes), "stamp": stamp,
-                     "messages": len(s.stamps), "chosen": ch.why}
+            entry = {
+                "topic": ch.topic,
+                "type": "/".join(ch.msgtypes),
+                "stamp": stamp,
+                "messages": len(s.stamps),
+                "chosen": ch.why,
+            }
             if role == "image":
                 entry["encodings"] = dict(self.image_encodings)
             out[role] = entry
         return out
 
-    def _images(self, streams: dict[str, tuple[np.ndarray, list[Any]]],
-                index: dict[str, np.ndarray]) -> np.ndarray:
+    def _images(
+        self, streams: dict[str, tuple[np.ndarray, list[Any]]], index: dict[str, np.ndarray]
+    ) -> np.ndarray:
         size = self.config.ingest.image_size
         topic = self.choices["image"].topic
         payloads = streams["image"][1]
@@ -432,7 +471,7 @@ class _Reader:
             payloads = streams["plan"][1]
             source = f"topic {self.choices['plan'].topic}"
         else:
-            odom_ns, odom_values = streams["odom"]
+            _, odom_values = streams["odom"]
             trajectory = np.asarray(odom_values, dtype=np.float64)[:, :3]
             payloads = [(odom_frame, trajectory)]
             source = "demonstrated_trajectory (the bags have no Path topic)"
@@ -470,12 +509,20 @@ class _Reader:
         if laser and laser != base and self.tf.can_transform(base, laser):
             m = self.tf.lookup(base, laser, stamp)
             q = _matrix_to_quat(m[:3, :3])
-            return {"translation": m[:3, 3].tolist(), "rotation_xyzw": q.tolist(),
-                    "source": f"tf {base}→{laser}"}
+            return {
+                "translation": m[:3, 3].tolist(),
+                "rotation_xyzw": q.tolist(),
+                "source": f"tf {base}→{laser}",
+            }
         if laser and laser != base:
-            notes.append(f"no transform {base}→{laser} in the bags: the laser is taken at the robot's centre")
-        return {"translation": [0.0, 0.0, 0.0], "rotation_xyzw": [0.0, 0.0, 0.0, 1.0],
-                "source": "identity" if laser != base else f"scan is in {base}"}
+            notes.append(
+                f"no transform {base}→{laser} in the bags: the laser is taken at the robot's centre"
+            )
+        return {
+            "translation": [0.0, 0.0, 0.0],
+            "rotation_xyzw": [0.0, 0.0, 0.0, 1.0],
+            "source": "identity" if laser != base else f"scan is in {base}",
+        }
 
 
 @dataclass

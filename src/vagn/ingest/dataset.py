@@ -51,11 +51,29 @@ ARRAYS: dict[str, tuple[str, tuple[int | None, ...]]] = {
     "plan_points": ("float64", (3,)),
     "images": ("uint8", (None, None, 3)),
 }
-PER_STEP = ("stamp_ns", "scan_ranges", "pose", "velocity", "command", "planner_command",
-            "local_goal", "images")
+PER_STEP = (
+    "stamp_ns",
+    "scan_ranges",
+    "pose",
+    "velocity",
+    "command",
+    "planner_command",
+    "local_goal",
+    "images",
+)
 MUST_BE_FINITE = ("pose", "velocity", "command", "local_goal", "plan_points")
-REQUIRED_KEYS = ("format_version", "num_steps", "sources", "topics", "rate_hz", "image_size",
-                 "dropped_steps", "config", "scan", "has_images")
+REQUIRED_KEYS = (
+    "format_version",
+    "num_steps",
+    "sources",
+    "topics",
+    "rate_hz",
+    "image_size",
+    "dropped_steps",
+    "config",
+    "scan",
+    "has_images",
+)
 
 
 @dataclass(frozen=True)
@@ -199,10 +217,11 @@ class Demo:
             f"demo {self.path} (format {m['format_version']})",
             f"  steps: {self.num_steps} over {dur:.1f} s at {m['rate_hz']:.2f} Hz "
             f"({m['dropped_steps'].get('total', 0)} dropped)",
-            f"  sources: " + ", ".join(f"{Path(s['path']).name} [{s['storage']}]" for s in m["sources"]),
+            "  sources: "
+            + ", ".join(f"{Path(s['path']).name} [{s['storage']}]" for s in m["sources"]),
             "  topics: " + ", ".join(f"{k}={v['topic']}" for k, v in m["topics"].items()),
             f"  scan: {m['scan']['num_beams']} beams, mounting from {m['scan']['mounting']['source']}",
-            f"  images: {'%d×%d' % tuple(m['image_size']) if self.has_images else 'none'}",
+            f"  images: {'{}×{}'.format(*m['image_size']) if self.has_images else 'none'}",
             f"  plan: {m.get('plan_source', '?')}",
             f"  command: mean |v| {speed.mean():.2f} m/s, max {speed.max():.2f} m/s",
         ]

@@ -75,7 +75,11 @@ def _candidates(role: str, topics: dict[str, TopicInfo], cmd_topic: str | None) 
     elif role == "image":
         cands = [t for t in cands if "depth" not in t]
         # a camera's raw and compressed streams are one camera: prefer the raw one
-        cands = [t for t in cands if not (t.endswith("/compressed") and t[: -len("/compressed")] in cands)]
+        cands = [
+            t
+            for t in cands
+            if not (t.endswith("/compressed") and t[: -len("/compressed")] in cands)
+        ]
     elif role == "cmd":
         teleop = [t for t in cands if _is_teleop(t)]
         others = [t for t in cands if t not in PLANNER_OUTPUTS]
@@ -121,7 +125,9 @@ def choose_topics(
         cands = _candidates(role, topics, cmd)
         if not cands:
             if role in REQUIRED:
-                raise VagnError(f"no {ROLE_WORDS[role]} topic ({role}) in the bags (name one with {flag})")
+                raise VagnError(
+                    f"no {ROLE_WORDS[role]} topic ({role}) in the bags (name one with {flag})"
+                )
             continue
         if len(cands) == 1:
             topic, why = cands[0], "only candidate"
@@ -136,5 +142,7 @@ def choose_topics(
                 )
             topic = conventional[0]
             why = f"conventional name among {', '.join(sorted(cands))}"
-        chosen[role] = TopicChoice(role, topic, tuple(sorted(topics[topic].msgtypes & set(types))), why)
+        chosen[role] = TopicChoice(
+            role, topic, tuple(sorted(topics[topic].msgtypes & set(types))), why
+        )
     return chosen

@@ -90,13 +90,13 @@ class BagWriter:
         key = (topic, msgtype)
         if key in self._topics:
             return self._topics[key]
-        if self.storage == "ros1":
-            conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
-        elif self.storage in ("ros2-sqlite3", "ros2-mcap"):
+        if self.storage == "ros1" or self.storage in ("ros2-sqlite3", "ros2-mcap"):
             conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
         else:
             if msgtype not in self._schemas:
-                text, _ = self.typestore.generate_msgdef(msgtype, ros_version=1 if self._ros1 else 2)
+                text, _ = self.typestore.generate_msgdef(
+                    msgtype, ros_version=1 if self._ros1 else 2
+                )
                 self._schemas[msgtype] = self._writer.register_schema(
                     name=msgtype.replace("/msg/", "/") if self._ros1 else msgtype,
                     encoding="ros1msg" if self._ros1 else "ros2msg",

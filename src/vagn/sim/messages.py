@@ -16,12 +16,13 @@ from rosbags.typesys.store import Typestore
 
 
 def _is_ros1(ts: Typestore) -> bool:
-    return "seq" in ts.types["std_msgs/msg/Header"].__dataclass_fields__
+    return any(name == "seq" for name, _ in ts.fielddefs["std_msgs/msg/Header"][1])
 
 
 def stamp(ts: Typestore, stamp_ns: int) -> Any:
-    return ts.types["builtin_interfaces/msg/Time"](sec=int(stamp_ns // 1_000_000_000),
-                                                    nanosec=int(stamp_ns % 1_000_000_000))
+    return ts.types["builtin_interfaces/msg/Time"](
+        sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)
+    )
 
 
 def header(ts: Typestore, stamp_ns: int, frame_id: str, seq: int = 0) -> Any:
@@ -101,7 +102,9 @@ def image(
 def compressed_image(
     ts: Typestore, stamp_ns: int, frame_id: str, rgb: np.ndarray, fmt: str = "jpeg"
 ) -> Any:
-    ok, buf = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", np.ascontiguousarray(rgb[..., ::-1]))
+    ok, buf = cv2.imencode(
+        ".jpg" if fmt == "jpeg" else ".png", np.ascontiguousarray(rgb[..., ::-1])
+    )
     assert ok
     return ts.types["sensor_msgs/msg/CompressedImage"](
         header=header(ts, stamp_ns, frame_id),
@@ -111,7 +114,9 @@ def compressed_image(
 
 
 def twist(ts: Typestore, v_mps: float, w_radps: float) -> Any:
-    return ts.types["geometry_msgs/msg/Twist"](linear=_vec3(ts, v_mps), angular=_vec3(ts, z=w_radps))
+    return ts.types["geometry_msgs/msg/Twist"](
+        linear=_vec3(ts, v_mps), angular=_vec3(ts, z=w_radps)
+    )
 
 
 def twist_stamped(ts: Typestore, stamp_ns: int, frame_id: str, v_mps: float, w_radps: float) -> Any:
@@ -131,7 +136,9 @@ def odometry(
     x, y, yaw = pose_xyyaw
     vx, vy, vth = twist_vx_vy_vth
     cov = np.zeros(36, dtype=np.float64)
-    pose = ts.types["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(ts, x, y, yaw), covariance=cov)
+    pose = ts.types["geometry_msgs/msg/PoseWithCovariance"](
+        pose=_pose(ts, x, y, yaw), covariance=cov
+    )
     tw = ts.types["geometry_msgs/msg/Twist"](linear=_vec3(ts, vx, vy), angular=_vec3(ts, z=vth))
     twc = ts.types["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=cov.copy())
     return ts.types["nav_msgs/msg/Odometry"](
@@ -165,7 +172,9 @@ def transform_stamped(
     )
 
 
-def tf_message(ts: Typestore, transforms: list[Any], msgtype: str = "tf2_msgs/msg/TFMessage") -> Any:
+def tf_message(
+    ts: Typestore, transforms: list[Any], msgtype: str = "tf2_msgs/msg/TFMessage"
+) -> Any:
     return ts.types[msgtype](transforms=transforms)
 
 

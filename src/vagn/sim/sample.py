@@ -72,7 +72,9 @@ def bins(path: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
-def cast_rays(origin: np.ndarray, angles: np.ndarray, circles: np.ndarray, range_max: float) -> np.ndarray:
+def cast_rays(
+    origin: np.ndarray, angles: np.ndarray, circles: np.ndarray, range_max: float
+) -> np.ndarray:
     """Distance along each ray to the nearest circle or wall (inf beyond range_max)."""
     d = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     oc = origin[None, :] - circles[:, :2]  # K×2
@@ -91,7 +93,9 @@ def cast_rays(origin: np.ndarray, angles: np.ndarray, circles: np.ndarray, range
     return np.where(r <= range_max, r, np.inf)
 
 
-def render(pose: np.ndarray, circles: np.ndarray, size: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
+def render(
+    pose: np.ndarray, circles: np.ndarray, size: tuple[int, int], rng: np.random.Generator
+) -> np.ndarray:
     """A cheap forward view: sky, the ground's terrain (grass left of x=0, cement right), and
     bins as coloured boxes (orange hostile, blue nonhostile) scaled by distance."""
     h, w = size
@@ -122,7 +126,9 @@ def render(pose: np.ndarray, circles: np.ndarray, size: tuple[int, int], rng: np
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def write_sample_bag(path: str | Path, storage: Storage = "ros1", spec: SampleSpec | None = None) -> Path:
+def write_sample_bag(
+    path: str | Path, storage: Storage = "ros1", spec: SampleSpec | None = None
+) -> Path:
     spec = spec or SampleSpec()
     path = Path(path)
     rng = np.random.default_rng(spec.seed)
@@ -164,11 +170,27 @@ def write_sample_bag(path: str | Path, storage: Storage = "ros1", spec: SampleSp
             state = np.array([x, y, yaw, v, w])
             odom_pose = map_to_odom(x, y, yaw)
             bag.write("/odom", t, m.odometry(ts, t, "odom", "base_link", odom_pose, (v, 0.0, w)))
-            tfs = [m.transform_stamped(ts, t, "odom", "base_link", (odom_pose[0], odom_pose[1], 0.0),
-                                       (0, 0, math.sin(odom_pose[2] / 2), math.cos(odom_pose[2] / 2)))]
+            tfs = [
+                m.transform_stamped(
+                    ts,
+                    t,
+                    "odom",
+                    "base_link",
+                    (odom_pose[0], odom_pose[1], 0.0),
+                    (0, 0, math.sin(odom_pose[2] / 2), math.cos(odom_pose[2] / 2)),
+                )
+            ]
             if k % 5 == 0:
-                tfs.append(m.transform_stamped(ts, t, "map", "odom", (ox, oy, 0.0),
-                                               (0, 0, math.sin(oyaw / 2), math.cos(oyaw / 2))))
+                tfs.append(
+                    m.transform_stamped(
+                        ts,
+                        t,
+                        "map",
+                        "odom",
+                        (ox, oy, 0.0),
+                        (0, 0, math.sin(oyaw / 2), math.cos(oyaw / 2)),
+                    )
+                )
             bag.write("/tf", t, m.tf_message(ts, tfs))
             if k % 250 == 0:  # move_base republishes the global plan
                 start = int(np.argmin(np.hypot(plan[:, 0] - x, plan[:, 1] - y)))
@@ -179,19 +201,34 @@ def write_sample_bag(path: str | Path, storage: Storage = "ros1", spec: SampleSp
                 ly = y + LASER_OFFSET[0] * math.sin(yaw)
                 r = cast_rays(np.array([lx, ly]), angles_laser + yaw, circles, spec.range_max_m)
                 r = r + rng.normal(0.0, 0.01, r.shape)
-                bag.write("/front/scan", t, m.laser_scan(ts, t, "front_laser", r, -math.pi,
-                                                         2 * math.pi / spec.num_beams, 0.1, spec.range_max_m))
+                bag.write(
+                    "/front/scan",
+                    t,
+                    m.laser_scan(
+                        ts,
+                        t,
+                        "front_laser",
+                        r,
+                        -math.pi,
+                        2 * math.pi / spec.num_beams,
+                        0.1,
+                        spec.range_max_m,
+                    ),
+                )
             if k % cam_every == 1 % cam_every:
                 img = render(np.array([x, y, yaw]), circles, spec.image_size, rng)
                 if spec.compressed:
-                    bag.write("/camera/image_raw/compressed", t, m.compressed_image(ts, t, "camera", img))
+                    bag.write(
+                        "/camera/image_raw/compressed", t, m.compressed_image(ts, t, "camera", img)
+                    )
                 else:
                     bag.write("/camera/image_raw", t, m.image(ts, t, "camera", img))
     return path
 
 
-def _demonstrator(state: np.ndarray, plan: np.ndarray, circles: np.ndarray,
-                  rng: np.random.Generator) -> tuple[float, float]:
+def _demonstrator(
+    state: np.ndarray, plan: np.ndarray, circles: np.ndarray, rng: np.random.Generator
+) -> tuple[float, float]:
     """Pure pursuit at 1 m lookahead; 0.8 m/s on grass, 1.4 m/s on cement, slower near bins."""
     x, y, yaw = state[:3]
     i = int(np.argmin(np.hypot(plan[:, 0] - x, plan[:, 1] - y)))
@@ -210,14 +247,22 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description="write the scripted sample bag")
     parser.add_argument("out", type=Path)
-    parser.add_argument("--storage", default="ros1", choices=["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"])
+    parser.add_argument(
+        "--storage",
+        default="ros1",
+        choices=["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"],
+    )
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--compressed", action="store_true")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if args.out.exists():
         parser.error(f"{args.out} exists")
-    write_sample_bag(args.out, args.storage, SampleSpec(duration_s=args.duration, compressed=args.compressed, seed=args.seed))
+    write_sample_bag(
+        args.out,
+        args.storage,
+        SampleSpec(duration_s=args.duration, compressed=args.compressed, seed=args.seed),
+    )
     print(f"wrote {args.out}")
 
 
