@@ -68,7 +68,7 @@ def test_odometry_and_path_and_transforms() -> None:
     assert convert.path_poses(path) == pytest.approx(np.array([[0.0, 0.0, 0.1], [1.0, 1.0, -2.5]]))
     tf = m.tf_message(TS, [m.transform_stamped(TS, T0 + 5, "/odom", "base_link", (1, 2, 3))])
     parent, child, stamp, t, _ = convert.transforms(tf)[0]
-    assert (parent, child, stamp) == ("odom", "base_link", T0 + 5) and t.tolist() == [1, 2, 3]
+    assert (parent, child, stamp) == ("odom", "base_link", T0 + 5) and t == (1, 2, 3)
     assert convert.header_stamp_ns(odom) == T0
     assert convert.yaw_of(0, 0, math.sin(0.4), math.cos(0.4)) == pytest.approx(0.8)
 

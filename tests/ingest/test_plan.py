@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vagn.ingest.plan import clip_plan, local_goal
+from vagn.ingest.plan import clip_windows, local_goals
 
 
 def transform_global_plan_reference(
@@ -26,35 +26,77 @@ def transform_global_plan_reference(
         kept.append(plan[i])
         sq = (robot[0] - plan[i, 0]) ** 2 + (robot[1] - plan[i, 1]) ** 2
         i += 1
-    return np.asarray(kept).reshape(-1, 3)
+    return np.asarray(kept).reshape(-1, 2)
+
+
+def local_goal_reference(
+    window: np.ndarray, pose: tuple[float, float, float], lookahead: float
+) -> np.ndarray:
+    """Walk the window from its point nearest the robot, one segment at a time."""
+    x, y, yaw = pose
+    if len(window) == 0:
+        return np.zeros(2)
+    i = min(range(len(window)), key=lambda j: (window[j, 0] - x) ** 2 + (window[j, 1] - y) ** 2)
+    left = lookahead
+    goal = window[-1]
+    while i + 1 < len(window):
+        seg = math.hypot(*(window[i + 1] - window[i]))
+        if seg >= left and seg > 0:
+            goal = window[i] + (left / seg) * (window[i + 1] - window[i])
+            break
+        left -= seg
+        i += 1
+    dx, dy = goal[0] - x, goal[1] - y
+    return np.array(
+        [math.cos(yaw) * dx + math.sin(yaw) * dy, -math.sin(yaw) * dx + math.cos(yaw) * dy]
+    )
 
 
 coords = st.floats(-10, 10, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(coords, coords), max_size=40), coords, coords, st.floats(0.5, 6.0))
-def test_clip_plan_matches_transform_global_plan(
-    pts: list[tuple[float, float]], rx: float, ry: float, r: float
+@given(
+    st.lists(st.tuples(coords, coords), max_size=40),
+    st.lists(st.tuples(coords, coords, st.floats(-3.2, 3.2)), min_size=1, max_size=5),
+    st.floats(0.5, 6.0),
+    st.floats(0.1, 3.0),
+)
+def test_windows_and_goals_match_the_references(
+    pts: list[tuple[float, float]],
+    robots: list[tuple[float, float, float]],
+    r: float,
+    lookahead: float,
 ) -> None:
-    plan = np.array([(x, y, 0.0) for x, y in pts]).reshape(-1, 3)
-    np.testing.assert_array_equal(
-        clip_plan(plan, (rx, ry), r), transform_global_plan_reference(plan, (rx, ry), r)
-    )
+    plan = np.array(pts, dtype=np.float64).reshape(-1, 2)
+    poses = np.array(robots)
+    first, last = clip_windows(plan, poses[:, :2], r)
+    goals = local_goals(plan, first, last, poses, lookahead)
+    for k, (x, y, yaw) in enumerate(robots):
+        want = transform_global_plan_reference(plan, (x, y), r)
+        np.testing.assert_array_equal(plan[first[k] : last[k] + 1], want)
+        np.testing.assert_allclose(
+            goals[k], local_goal_reference(want, (x, y, yaw), lookahead), atol=1e-9
+        )
 
 
 def test_clip_keeps_the_first_point_beyond_the_radius() -> None:
-    plan = np.column_stack([np.arange(-8.0, 9.0), np.zeros(17), np.zeros(17)])
-    clipped = clip_plan(plan, (0.0, 0.0), 5.0)
-    assert clipped[0, 0] == -5.0 and clipped[-1, 0] == 6.0
+    plan = np.column_stack([np.arange(-8.0, 9.0), np.zeros(17)])
+    first, last = clip_windows(plan, np.zeros((1, 2)), 5.0)
+    assert plan[first[0], 0] == -5.0 and plan[last[0], 0] == 6.0
 
 
 def test_local_goal_one_metre_ahead_in_robot_frame() -> None:
     xs = np.linspace(0.0, 5.0, 101)
-    plan = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
-    # robot at (1, 0.5) facing +y: the goal (2, 0) is 1 m to its right and 0.5 m behind
-    goal = local_goal(plan, (1.0, 0.5, math.pi / 2), 1.0)
-    assert goal == pytest.approx([-0.5, -1.0])
-    # near the end the plan's last point is the goal
-    assert local_goal(plan, (4.8, 0.0, 0.0), 1.0) == pytest.approx([0.2, 0.0])
-    assert local_goal(plan[:0], (0.0, 0.0, 0.0), 1.0) == pytest.approx([0.0, 0.0])
+    plan = np.column_stack([xs, np.zeros_like(xs)])
+    poses = np.array([[1.0, 0.5, math.pi / 2], [4.8, 0.0, 0.0]])
+    first, last = clip_windows(plan, poses[:, :2], 5.0)
+    goals = local_goals(plan, first, last, poses, 1.0)
+    # facing +y at (1, 0.5): the goal (2, 0) is 1 m to the right and 0.5 m behind
+    assert goals[0] == pytest.approx([-0.5, -1.0])
+    assert goals[1] == pytest.approx([0.2, 0.0])  # near the end: the plan's last point
+    first, last = clip_windows(plan, np.array([[50.0, 0.0]]), 5.0)
+    assert last[0] < first[0]
+    assert local_goals(plan, first, last, np.array([[50.0, 0.0, 0.0]]), 1.0) == pytest.approx(
+        np.zeros((1, 2))
+    )

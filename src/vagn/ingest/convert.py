@@ -152,7 +152,9 @@ def path_poses(msg: Any) -> np.ndarray:
     return out
 
 
-def transforms(msg: Any) -> list[tuple[str, str, int, np.ndarray, np.ndarray]]:
+def transforms(
+    msg: Any,
+) -> list[tuple[str, str, int, tuple[float, float, float], tuple[float, float, float, float]]]:
     """(parent, child, stamp_ns, translation xyz, quaternion xyzw) of a TF message."""
     out = []
     for tf in msg.transforms:
@@ -162,8 +164,8 @@ def transforms(msg: Any) -> list[tuple[str, str, int, np.ndarray, np.ndarray]]:
                 tf.header.frame_id.lstrip("/"),
                 tf.child_frame_id.lstrip("/"),
                 header_stamp_ns(tf),
-                np.array([t.x, t.y, t.z]),
-                np.array([q.x, q.y, q.z, q.w]),
+                (t.x, t.y, t.z),
+                (q.x, q.y, q.z, q.w),
             )
         )
     return out

@@ -26,7 +26,7 @@ from vagn.errors import VagnError
 from vagn.ingest import convert as c
 from vagn.ingest.bags import BagFile, TopicInfo, sha256_of
 from vagn.ingest.dataset import FORMAT_VERSION, check_output_dir, write_demo
-from vagn.ingest.plan import clip_plan, local_goal
+from vagn.ingest.plan import clip_windows, local_goals
 from vagn.ingest.sync import latest_not_newer, sort_stream, uniform_steps
 from vagn.ingest.tf import TfBuffer
 from vagn.ingest.topics import TopicChoice, choose_topics
@@ -76,7 +76,24 @@ def ingest(
     if not bags:
         raise VagnError("no bags given")
     check_output_dir(out, force)
-    opened = [_open(path) for path in bags]
+    opened: list[BagFile] = []
+    try:
+        for path in bags:
+            opened.append(BagFile(path).open())
+        arrays, manifest, choices, notes = _read_all(opened, config, progress, on_total)
+    finally:
+        for bag in opened:
+            bag.close()
+    write_demo(out, arrays, manifest, force)
+    return IngestResult(out, manifest["num_steps"], manifest["dropped_steps"], choices, notes)
+
+
+def _read_all(
+    opened: list[BagFile],
+    config: Config,
+    progress: Progress | None,
+    on_total: Callable[[int], None] | None,
+) -> tuple[dict[str, np.ndarray | None], dict[str, Any], dict[str, TopicChoice], list[str]]:
     opened.sort(key=lambda b: b.start_ns)
     topics = _merge_topics(opened)
     choices = choose_topics(topics, _given_topics(config))
@@ -85,7 +102,6 @@ def ingest(
         for ch in choices.values()
         if ch.why.startswith("conventional")
     ]
-
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashing overlaps with reading
         digests = [pool.submit(sha256_of, b.path) for b in opened]
         reader = _Reader(config, choices, topics)
@@ -97,7 +113,8 @@ def ingest(
             reader.read_static_tf(bag)
         for bag in opened:
             reader.read(bag, wanted, progress)
-        sources = [
+        arrays, manifest = reader.build(notes)
+        manifest["sources"] = [
             {
                 "path": str(b.path.resolve()),
                 "sha256": d.result(),
@@ -107,16 +124,7 @@ def ingest(
             }
             for b, d in zip(opened, digests)
         ]
-    for b in opened:
-        b.close()
-    arrays, manifest = reader.build(notes)
-    manifest["sources"] = sources
-    write_demo(out, arrays, manifest, force)
-    return IngestResult(out, manifest["num_steps"], manifest["dropped_steps"], choices, notes)
-
-
-def _open(path: Path) -> BagFile:
-    return BagFile(path).open()
+    return arrays, manifest, choices, notes
 
 
 def _merge_topics(bags: list[BagFile]) -> dict[str, TopicInfo]:
@@ -144,7 +152,10 @@ def _given_topics(config: Config) -> dict[str, str | None]:
 
 class _Reader:
     def __init__(
-        self, config: Config, choices: dict[str, TopicChoice], topics: dict[str, TopicInfo]
+        self,
+        config: Config,
+        choices: dict[str, TopicChoice],
+        topics: dict[str, TopicInfo],
     ) -> None:
         self.config = config
         self.choices = choices
@@ -477,31 +488,61 @@ class _Reader:
             source = "demonstrated_trajectory (the bags have no Path topic)"
             notes.append("no plan topic: the demonstrated trajectory is used as the global plan")
         plan_index = index.get("plan", np.zeros(len(steps), dtype=np.int64))
-        offsets = np.zeros(len(steps) + 1, dtype=np.int64)
-        chunks: list[np.ndarray] = []
+        to_odom = self._plan_transforms(payloads, plan_index, steps, odom_frame)
+        if to_odom is None:  # plan frame → odometry frame, as (theta, tx, ty) per step
+            theta, shift = np.zeros(len(steps)), np.zeros((len(steps), 2))
+        else:
+            theta, shift = np.arctan2(to_odom[:, 1, 0], to_odom[:, 0, 0]), to_odom[:, :2, 3]
+        c, s = np.cos(theta), np.sin(theta)
+        # the robot in the plan's frame: clipping and the local goal are computed there
+        d = pose[:, :2] - shift
+        robot = np.column_stack(
+            [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], pose[:, 2] - theta]
+        )
+        first = np.zeros(len(steps), dtype=np.int64)
+        last = np.zeros(len(steps), dtype=np.int64)
         goals = np.zeros((len(steps), 2))
-        for k, (i, stamp) in enumerate(zip(plan_index, steps)):
-            frame, poses = payloads[i]
-            self.plan_frame = frame or odom_frame
-            if frame and odom_frame and frame != odom_frame:
-                poses = self._to_frame(poses, odom_frame, frame, int(stamp))
-            clipped = clip_plan(poses, (pose[k, 0], pose[k, 1]), radius)
-            chunks.append(clipped)
-            offsets[k + 1] = offsets[k] + len(clipped)
-            goals[k] = local_goal(clipped, (pose[k, 0], pose[k, 1], pose[k, 2]), lookahead)
-        points = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+        starts = np.flatnonzero(np.r_[True, plan_index[1:] != plan_index[:-1]])
+        for g0, g1 in zip(starts, np.r_[starts[1:], len(steps)]):
+            plan = payloads[plan_index[g0]][1]
+            f, lst = clip_windows(plan[:, :2], robot[g0:g1, :2], radius)
+            goals[g0:g1] = local_goals(plan[:, :2], f, lst, robot[g0:g1], lookahead)
+            first[g0:g1], last[g0:g1] = f, lst
+        counts = np.maximum(last - first + 1, 0)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        step_of = np.repeat(np.arange(len(steps)), counts)
+        point_index = np.repeat(first - offsets[:-1], counts) + np.arange(offsets[-1])
+        plans = [payloads[i][1] for i in range(len(payloads))]
+        stacked = np.concatenate(plans) if plans else np.zeros((0, 3))
+        plan_start = np.concatenate([[0], np.cumsum([len(p) for p in plans])])[:-1]
+        pts = stacked[plan_start[plan_index[step_of]] + point_index]
+        cs, sn = c[step_of], s[step_of]
+        points = np.column_stack(
+            [
+                cs * pts[:, 0] - sn * pts[:, 1] + shift[step_of, 0],
+                sn * pts[:, 0] + cs * pts[:, 1] + shift[step_of, 1],
+                pts[:, 2] + theta[step_of],
+            ]
+        )
         return offsets, points.reshape(-1, 3), goals, source
 
-    def _to_frame(self, poses: np.ndarray, target: str, source: str, stamp: int) -> np.ndarray:
-        if not self.tf.can_transform(target, source):
+    def _plan_transforms(
+        self, payloads: list[Any], plan_index: np.ndarray, steps: np.ndarray, odom_frame: str
+    ) -> np.ndarray | None:
+        """Per step, the plan frame → odometry frame transform (None: already in odom)."""
+        frames = {payloads[i][0] or odom_frame for i in set(plan_index.tolist())}
+        if len(frames) > 1:
+            raise VagnError(f"the plan topic changes frame during the recording ({sorted(frames)})")
+        (frame,) = frames
+        self.plan_frame = frame
+        if not frame or not odom_frame or frame == odom_frame:
+            return None
+        if not self.tf.can_transform(odom_frame, frame):
             raise VagnError(
-                f"the plan is in frame '{source}' but the bags have no transform "
-                f"'{source}'→'{target}' (e.g. amcl's map→odom on /tf)"
+                f"the plan is in frame '{frame}' but the bags have no transform "
+                f"'{frame}'→'{odom_frame}' (e.g. amcl's map→odom on /tf)"
             )
-        m = self.tf.lookup(target, source, stamp)
-        yaw = math.atan2(m[1, 0], m[0, 0])
-        xy = poses[:, :2] @ m[:2, :2].T + m[:2, 3]
-        return np.column_stack([xy, poses[:, 2] + yaw])
+        return self.tf.lookup_many(odom_frame, frame, steps)
 
     def _mounting(self, stamp: int, notes: list[str]) -> dict[str, Any]:
         assert self.scan_geometry is not None

@@ -1,50 +1,81 @@
-"""The plan as move_base hands it to the local planner, and the 1 m local goal.
+"""The plan as move_base hands it to the local planner, and the 1 m local goal, for many steps.
 
-`clip_plan` follows base_local_planner's transformGlobalPlan (goal_functions.cpp): skip plan
+`clip_windows` follows base_local_planner's transformGlobalPlan (goal_functions.cpp): skip plan
 points until the first one within R of the robot, then keep points up to and including the first
 one beyond R, where R is half the larger side of the local costmap. prunePlan and everything after
 it belong to the planner models (`vagn.planners`), which receive this clipped plan.
+
+Both functions are vectorized over the steps that share one plan message; the robot poses are
+given in the plan's own frame (distances do not depend on the frame).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-
-def clip_plan(plan_xyyaw: np.ndarray, robot_xy: tuple[float, float], radius_m: float) -> np.ndarray:
-    """transformGlobalPlan's window: the part of the plan move_base passes to the planner."""
-    if len(plan_xyyaw) == 0:
-        return plan_xyyaw
-    d2 = (plan_xyyaw[:, 0] - robot_xy[0]) ** 2 + (plan_xyyaw[:, 1] - robot_xy[1]) ** 2
-    inside = d2 <= radius_m * radius_m
-    if not inside.any():
-        return plan_xyyaw[:0]
-    first = int(np.argmax(inside))
-    beyond = np.flatnonzero(~inside[first:])
-    last = first + int(beyond[0]) if len(beyond) else len(plan_xyyaw) - 1
-    return plan_xyyaw[first : last + 1]
+_CHUNK = 512  # steps per block: bounds the steps × plan-points distance matrix
 
 
-def local_goal(
-    plan_xy: np.ndarray, pose_xyyaw: tuple[float, float, float], lookahead_m: float
+def clip_windows(
+    plan_xy: np.ndarray, robots_xy: np.ndarray, radius_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per robot position, the [first, last] indices of transformGlobalPlan's window
+    (first > last: an empty window, when no plan point is within R)."""
+    n, m = len(robots_xy), len(plan_xy)
+    first = np.zeros(n, dtype=np.int64)
+    last = np.full(n, -1, dtype=np.int64)
+    if m == 0:
+        return first, last
+    cols = np.arange(m)
+    for s in range(0, n, _CHUNK):
+        r = robots_xy[s : s + _CHUNK]
+        d2 = (plan_xy[None, :, 0] - r[:, 0:1]) ** 2 + (plan_xy[None, :, 1] - r[:, 1:2]) ** 2
+        inside = d2 <= radius_m * radius_m
+        any_inside = inside.any(axis=1)
+        f = np.argmax(inside, axis=1)
+        beyond = ~inside & (cols[None, :] >= f[:, None])
+        has_beyond = beyond.any(axis=1)
+        lst = np.where(has_beyond, np.argmax(beyond, axis=1), m - 1)
+        first[s : s + _CHUNK] = np.where(any_inside, f, 0)
+        last[s : s + _CHUNK] = np.where(any_inside, lst, -1)
+    return first, last
+
+
+def local_goals(
+    plan_xy: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    poses: np.ndarray,
+    lookahead_m: float,
 ) -> np.ndarray:
-    """The point `lookahead_m` along the plan from the plan point nearest the robot, in the robot
-    frame (x forward, y left); the plan's end when it is shorter; the robot's own position when
-    the plan is empty."""
-    x, y, yaw = pose_xyyaw
-    if len(plan_xy) == 0:
-        return np.zeros(2)
-    pts = plan_xy[:, :2]
-    nearest = int(np.argmin((pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2))
-    rest = pts[nearest:]
-    seg = np.hypot(*np.diff(rest, axis=0).T) if len(rest) > 1 else np.zeros(0)
+    """Per step, the point `lookahead_m` along the window plan[first:last+1] from its point
+    nearest the robot, in the robot frame (x forward, y left); the window's end when it is
+    shorter; (0, 0) for an empty window. `poses` are N×3 (x, y, yaw) in the plan's frame."""
+    n, m = len(poses), len(plan_xy)
+    goals = np.zeros((n, 2))
+    if m == 0:
+        return goals
+    seg = np.hypot(*np.diff(plan_xy, axis=0).T) if m > 1 else np.zeros(0)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if cum[-1] <= lookahead_m:
-        goal = rest[-1]
-    else:
-        k = int(np.searchsorted(cum, lookahead_m, side="right")) - 1
-        a = (lookahead_m - cum[k]) / seg[k] if seg[k] > 0 else 0.0
-        goal = rest[k] + a * (rest[k + 1] - rest[k])
-    dx, dy = goal[0] - x, goal[1] - y
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * dx + s * dy, -s * dx + c * dy])
+    cols = np.arange(m)
+    for s in range(0, n, _CHUNK):
+        p = poses[s : s + _CHUNK]
+        f, lst = first[s : s + _CHUNK], last[s : s + _CHUNK]
+        d2 = (plan_xy[None, :, 0] - p[:, 0:1]) ** 2 + (plan_xy[None, :, 1] - p[:, 1:2]) ** 2
+        in_window = (cols[None, :] >= f[:, None]) & (cols[None, :] <= lst[:, None])
+        nearest = np.argmin(np.where(in_window, d2, np.inf), axis=1)
+        target = cum[nearest] + lookahead_m
+        k = np.clip(np.searchsorted(cum, target, side="right") - 1, 0, m - 1)
+        safe_last = np.clip(lst, 0, m - 1)
+        past_end = cum[safe_last] <= target
+        k1 = np.minimum(k + 1, m - 1)
+        span = cum[k1] - cum[k]
+        a = np.where(span > 0, (target - cum[k]) / np.where(span > 0, span, 1.0), 0.0)
+        point = plan_xy[k] + a[:, None] * (plan_xy[k1] - plan_xy[k])
+        point = np.where(past_end[:, None], plan_xy[safe_last], point)
+        dx, dy = point[:, 0] - p[:, 0], point[:, 1] - p[:, 1]
+        c, sn = np.cos(p[:, 2]), np.sin(p[:, 2])
+        g = np.stack([c * dx + sn * dy, -sn * dx + c * dy], axis=1)
+        g[lst < f] = 0.0
+        goals[s : s + _CHUNK] = g
+    return goals

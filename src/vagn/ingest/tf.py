@@ -2,7 +2,8 @@
 
 Like tf2, timed transforms are interpolated (translation linearly, rotation by slerp) between the
 two neighbouring samples; a lookup may extrapolate past the ends of a stream by at most
-`tolerance_s` (holding the end value), else it fails with a clear message.
+`tolerance_s` (holding the end value), else it fails with a clear message. Lookups are
+vectorized over many stamps (`lookup_many`), since ingest needs one per step.
 """
 
 from __future__ import annotations
@@ -15,44 +16,55 @@ from vagn.errors import VagnError
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """3×3 rotation of a quaternion (x, y, z, w)."""
+    return quats_to_matrices(np.asarray(q, dtype=np.float64)[None])[0]
 
 
-def homogeneous(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+def quats_to_matrices(q: np.ndarray) -> np.ndarray:
+    """N×3×3 rotations of N quaternions (x, y, z, w)."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=1)
+
+
+def homogeneous(t: np.ndarray | tuple[float, ...], q: np.ndarray | tuple[float, ...]) -> np.ndarray:
     m = np.eye(4)
-    m[:3, :3] = quat_to_matrix(q)
+    m[:3, :3] = quat_to_matrix(np.asarray(q, dtype=np.float64))
     m[:3, 3] = t
     return m
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
-    q0 = q0 / np.linalg.norm(q0)
-    q1 = q1 / np.linalg.norm(q1)
-    dot = float(np.dot(q0, q1))
-    if dot < 0.0:
-        q1, dot = -q1, -dot
-    if dot > 0.9995:
-        q = q0 + a * (q1 - q0)
-        return q / np.linalg.norm(q)
+def slerp(q0: np.ndarray, q1: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Row-wise spherical interpolation of N quaternion pairs at fractions `a` (N,)."""
+    q0 = q0 / np.linalg.norm(q0, axis=1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=1, keepdims=True)
+    dot = (q0 * q1).sum(axis=1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
     theta = np.arccos(dot)
-    return (np.sin((1 - a) * theta) * q0 + np.sin(a * theta) * q1) / np.sin(theta)
+    near = dot > 0.9995  # nearly equal: linear interpolation is exact enough and stable
+    sin = np.where(near, 1.0, np.sin(theta))
+    w0 = np.where(near, 1 - a, np.sin((1 - a) * theta) / sin)
+    w1 = np.where(near, a, np.sin(a * theta) / sin)
+    q = w0[:, None] * q0 + w1[:, None] * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 class _Edge:
     def __init__(self) -> None:
         self.stamps: list[int] = []
-        self.translations: list[np.ndarray] = []
-        self.rotations: list[np.ndarray] = []
+        self.translations: list[np.ndarray | tuple[float, ...]] = []
+        self.rotations: list[np.ndarray | tuple[float, ...]] = []
         self._sorted: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
-    def add(self, stamp_ns: int, t: np.ndarray, q: np.ndarray) -> None:
+    def add(
+        self, stamp_ns: int, t: np.ndarray | tuple[float, ...], q: np.ndarray | tuple[float, ...]
+    ) -> None:
         self.stamps.append(stamp_ns)
         self.translations.append(t)
         self.rotations.append(q)
@@ -63,8 +75,8 @@ class _Edge:
             order = np.argsort(np.asarray(self.stamps), kind="stable")
             self._sorted = (
                 np.asarray(self.stamps, dtype=np.int64)[order],
-                np.asarray(self.translations)[order],
-                np.asarray(self.rotations)[order],
+                np.asarray(self.translations, dtype=np.float64)[order],
+                np.asarray(self.rotations, dtype=np.float64)[order],
             )
         return self._sorted
 
@@ -76,76 +88,87 @@ class TfBuffer:
         self.tolerance_ns = int(tolerance_s * 1e9)
         self._static: dict[tuple[str, str], np.ndarray] = {}
         self._timed: dict[tuple[str, str], _Edge] = defaultdict(_Edge)
-        self._children: dict[str, set[str]] = defaultdict(set)
+        self._neighbours: dict[str, set[str]] = defaultdict(set)
 
     def add(
-        self, parent: str, child: str, stamp_ns: int, t: np.ndarray, q: np.ndarray, static: bool
+        self,
+        parent: str,
+        child: str,
+        stamp_ns: int,
+        t: np.ndarray | tuple[float, ...],
+        q: np.ndarray | tuple[float, ...],
+        static: bool,
     ) -> None:
         if not parent or not child or parent == child:
             return
-        self._children[parent].add(child)
-        self._children[child].add(parent)
+        self._neighbours[parent].add(child)
+        self._neighbours[child].add(parent)
         if static:
             self._static[(parent, child)] = homogeneous(t, q)
         else:
             self._timed[(parent, child)].add(stamp_ns, t, q)
 
-    def has_frame(self, frame: str) -> bool:
-        return frame in self._children
+    def can_transform(self, target: str, source: str) -> bool:
+        return self._chain(target.lstrip("/"), source.lstrip("/")) is not None
+
+    def lookup(self, target: str, source: str, stamp_ns: int) -> np.ndarray:
+        """4×4 matrix taking points in `source` to `target` at `stamp_ns`."""
+        return self.lookup_many(target, source, np.array([stamp_ns]))[0]
+
+    def lookup_many(self, target: str, source: str, stamps_ns: np.ndarray) -> np.ndarray:
+        """N×4×4 matrices of `lookup` at every stamp."""
+        chain = self._chain(target.lstrip("/"), source.lstrip("/"))
+        if chain is None:
+            raise VagnError(f"no transform between frames '{source}' and '{target}' in the bag")
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        m = np.broadcast_to(np.eye(4), (len(stamps_ns), 4, 4)).copy()
+        for a, b in chain:  # source → … → target, one edge per hop, in either direction
+            if (b, a) in self._static or (b, a) in self._timed:
+                m = self._edge(b, a, stamps_ns) @ m  # a is b's child
+            else:
+                m = np.linalg.inv(self._edge(a, b, stamps_ns)) @ m  # b is a's child
+        return m
 
     def _chain(self, target: str, source: str) -> list[tuple[str, str]] | None:
-        """Frames from source to target (breadth-first over the undirected tree)."""
+        """The hops from source to target (breadth-first over the undirected frame tree)."""
         if target == source:
             return []
         prev: dict[str, str] = {source: ""}
         queue = deque([source])
         while queue:
             frame = queue.popleft()
-            for nxt in self._children.get(frame, ()):
-                if nxt not in prev:
-                    prev[nxt] = frame
-                    if nxt == target:
-                        hops = []
-                        node = target
-                        while node != source:
-                            hops.append((prev[node], node))
-                            node = prev[node]
-                        return hops[::-1]
-                    queue.append(nxt)
+            for nxt in self._neighbours.get(frame, ()):
+                if nxt in prev:
+                    continue
+                prev[nxt] = frame
+                if nxt == target:
+                    hops, node = [], target
+                    while node != source:
+                        hops.append((prev[node], node))
+                        node = prev[node]
+                    return hops[::-1]
+                queue.append(nxt)
         return None
 
-    def _edge(self, parent: str, child: str, stamp_ns: int) -> np.ndarray:
-        """child → parent transform at `stamp_ns`."""
+    def _edge(self, parent: str, child: str, stamps_ns: np.ndarray) -> np.ndarray:
+        """N×4×4 child → parent transforms at `stamps_ns`."""
         if (parent, child) in self._static:
-            return self._static[(parent, child)]
+            return np.broadcast_to(self._static[(parent, child)], (len(stamps_ns), 4, 4))
         stamps, ts, qs = self._timed[(parent, child)].arrays()
-        i = int(np.searchsorted(stamps, stamp_ns))
-        if i < len(stamps) and stamps[i] == stamp_ns:
-            return homogeneous(ts[i], qs[i])
-        if i == 0 or i == len(stamps):
-            end = 0 if i == 0 else len(stamps) - 1
-            if abs(int(stamps[end]) - stamp_ns) > self.tolerance_ns:
-                raise VagnError(
-                    f"no transform {parent}→{child} at t={stamp_ns / 1e9:.3f} s "
-                    f"(the bag has it for {stamps[0] / 1e9:.3f}–{stamps[-1] / 1e9:.3f} s)"
-                )
-            return homogeneous(ts[end], qs[end])
-        a = (stamp_ns - int(stamps[i - 1])) / float(int(stamps[i]) - int(stamps[i - 1]))
-        return homogeneous(ts[i - 1] + a * (ts[i] - ts[i - 1]), _slerp(qs[i - 1], qs[i], a))
-
-    def lookup(self, target: str, source: str, stamp_ns: int) -> np.ndarray:
-        """4×4 matrix taking points in `source` to `target` at `stamp_ns`."""
-        chain = self._chain(target.lstrip("/"), source.lstrip("/"))
-        if chain is None:
-            raise VagnError(f"no transform between frames '{source}' and '{target}' in the bag")
-        m = np.eye(4)
-        # chain goes source → … → target; each hop (a, b) is one edge in either direction
-        for a, b in chain:
-            if (b, a) in self._static or (b, a) in self._timed:
-                m = self._edge(b, a, stamp_ns) @ m  # a is the child of b
-            else:
-                m = np.linalg.inv(self._edge(a, b, stamp_ns)) @ m  # b is the child of a
-        return m
-
-    def can_transform(self, target: str, source: str) -> bool:
-        return self._chain(target.lstrip("/"), source.lstrip("/")) is not None
+        tol = self.tolerance_ns
+        outside = (stamps_ns < stamps[0] - tol) | (stamps_ns > stamps[-1] + tol)
+        if outside.any():
+            bad = int(stamps_ns[np.argmax(outside)])
+            raise VagnError(
+                f"no transform {parent}→{child} at t={bad / 1e9:.3f} s "
+                f"(the bag has it for {stamps[0] / 1e9:.3f}–{stamps[-1] / 1e9:.3f} s)"
+            )
+        hi = np.clip(np.searchsorted(stamps, stamps_ns), 0, len(stamps) - 1)
+        lo = np.clip(hi - 1, 0, None)
+        span = (stamps[hi] - stamps[lo]).astype(np.float64)
+        frac = (stamps_ns - stamps[lo]) / np.where(span > 0, span, 1.0)
+        frac = np.where(span > 0, np.clip(frac, 0.0, 1.0), 1.0)  # past the ends: hold
+        out = np.broadcast_to(np.eye(4), (len(stamps_ns), 4, 4)).copy()
+        out[:, :3, :3] = quats_to_matrices(slerp(qs[lo], qs[hi], frac))
+        out[:, :3, 3] = ts[lo] + frac[:, None] * (ts[hi] - ts[lo])
+        return out

@@ -1,0 +1,61 @@
+"""Ingest throughput against a bare rosbags read loop over the same bag, in the same run.
+
+The bag is the scripted sample recording at 10 Hz for 205 s: 2,050 LaserScans (720 beams),
+2,050 rgb8 camera images (120×160), odometry and /tf at 50 Hz, teleop at 25 Hz. The bare loop
+opens the bag with rosbags' AnyReader and deserializes every message; ingest does that and
+everything else (conversion, image resizing, synchronization, plan clipping, hashing, writing).
+
+Figures: ingest_msgs_per_s (baseline: the bare read's messages/s) and ingest_vs_read_ratio
+(ingest time / bare read time; target ≤ 2).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_of, figure  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from vagn.config import Config  # noqa: E402
+from vagn.ingest import ingest  # noqa: E402
+from vagn.sim.sample import SampleSpec, write_sample_bag  # noqa: E402
+
+
+def bare_read(bag: Path) -> int:
+    count = 0
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS1_NOETIC)) as reader:
+        for conn, _t, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)
+            count += 1
+    return count
+
+
+def main() -> None:
+    root = Path(tempfile.mkdtemp(prefix="vagn-bench-ingest-"))
+    try:
+        bag = write_sample_bag(root / "bench.bag", "ros1", SampleSpec(duration_s=205.0))
+        messages = bare_read(bag)
+        config = Config.from_yaml()
+        out = root / "demo"
+
+        def run_ingest() -> None:
+            ingest([bag], out, config, force=True)
+
+        read_s = best_of(3, lambda: bare_read(bag))
+        ingest_s = best_of(3, run_ingest)
+        print(f"bag: {bag.stat().st_size / 1e6:.0f} MB, {messages} messages; "
+              f"bare read {read_s:.2f} s, ingest {ingest_s:.2f} s")
+        figure("ingest_msgs_per_s", messages / ingest_s, "msg/s", baseline=messages / read_s)
+        figure("ingest_vs_read_ratio", ingest_s / read_s, "x")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

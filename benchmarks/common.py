@@ -1,0 +1,25 @@
+"""Benchmark helpers: timing and DESIGN.md's JSON figure lines."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+
+
+def best_of(repeats: int, fn: Callable[[], object]) -> float:
+    """The fastest of `repeats` runs (s): the least disturbed by a shared, noisy machine."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def figure(name: str, value: float, unit: str, baseline: float | None = None) -> None:
+    record: dict[str, object] = {"name": name, "value": round(value, 4), "unit": unit}
+    if baseline is not None:
+        record["baseline"] = round(baseline, 4)
+        record["ratio"] = round(value / baseline, 4) if baseline else None
+    print(json.dumps(record))
