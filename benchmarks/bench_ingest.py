@@ -18,13 +18,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import best_of, figure  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from common import best_of, figure
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
-from vagn.config import Config  # noqa: E402
-from vagn.ingest import ingest  # noqa: E402
-from vagn.sim.sample import SampleSpec, write_sample_bag  # noqa: E402
+from vagn.config import Config
+from vagn.ingest import ingest
+from vagn.sim.sample import SampleSpec, write_sample_bag
 
 
 def bare_read(bag: Path) -> int:
@@ -49,8 +49,10 @@ def main() -> None:
 
         read_s = best_of(3, lambda: bare_read(bag))
         ingest_s = best_of(3, run_ingest)
-        print(f"bag: {bag.stat().st_size / 1e6:.0f} MB, {messages} messages; "
-              f"bare read {read_s:.2f} s, ingest {ingest_s:.2f} s")
+        print(
+            f"bag: {bag.stat().st_size / 1e6:.0f} MB, {messages} messages; "
+            f"bare read {read_s:.2f} s, ingest {ingest_s:.2f} s"
+        )
         figure("ingest_msgs_per_s", messages / ingest_s, "msg/s", baseline=messages / read_s)
         figure("ingest_vs_read_ratio", ingest_s / read_s, "x")
     finally:
