@@ -43,9 +43,18 @@ def test_every_storage_gives_identical_arrays(demos: dict[str, Demo]) -> None:
 def test_sample_demo_content(demos: dict[str, Demo]) -> None:
     demo = demos["ros2-mcap"]
     m = demo.manifest
-    assert m["topics"]["cmd"]["topic"] == "/joy_teleop/cmd_vel"
-    assert m["topics"]["cmd"]["stamp"] == "record"
-    assert m["topics"]["scan"]["stamp"] == "header"
+    assert m["streams"]["cmd"]["topic"] == "/joy_teleop/cmd_vel"
+    assert m["topics"] == {
+        "/front/scan": "sensor_msgs/msg/LaserScan",
+        "/camera/image_raw": "sensor_msgs/msg/Image",
+        "/joy_teleop/cmd_vel": "geometry_msgs/msg/Twist",
+        "/odom": "nav_msgs/msg/Odometry",
+        "/move_base/NavfnROS/plan": "nav_msgs/msg/Path",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+    }
+    assert m["streams"]["cmd"]["stamp"] == "record"
+    assert m["streams"]["scan"]["stamp"] == "header"
     assert m["scan"]["mounting"]["translation"] == pytest.approx([0.12, 0.0, 0.2])
     assert m["frames"] == {"odom": "odom", "base": "base_link", "plan": "map"}
     assert demo.images is not None and demo.images.shape[1:] == (96, 120, 3)

@@ -124,8 +124,8 @@ def test_the_teleop_command_is_preferred_and_cmd_vel_kept_as_planner_cmd(tmp_pat
         t = T0 + i * 50 * MS
         ev.add("/cmd_vel", t, lambda ts: m.twist(ts, 9.0, 0.0))
     demo = load([ev.write(tmp_path / "t.bag")], tmp_path / "demo")
-    assert demo.manifest["topics"]["cmd"]["topic"] == "/bluetooth_teleop/cmd_vel"
-    assert demo.manifest["topics"]["planner_cmd"]["topic"] == "/cmd_vel"
+    assert demo.manifest["streams"]["cmd"]["topic"] == "/bluetooth_teleop/cmd_vel"
+    assert demo.manifest["streams"]["planner_cmd"]["topic"] == "/cmd_vel"
     assert np.all(demo.command[:, 0] < 1.0)
     assert np.all(demo.planner_command[:, 0] == 9.0)
     assert demo.manifest["has_planner_cmd"]
@@ -137,8 +137,8 @@ def test_move_base_output_is_the_planner_cmd(tmp_path: Path) -> None:
         t = T0 + i * 100 * MS
         ev.add("/move_base/cmd_vel", t, lambda ts: m.twist(ts, 0.7, 0.1))
     demo = load([ev.write(tmp_path / "mb.bag")], tmp_path / "demo")
-    assert demo.manifest["topics"]["cmd"]["topic"] == "/cmd_vel"
-    assert demo.manifest["topics"]["planner_cmd"]["topic"] == "/move_base/cmd_vel"
+    assert demo.manifest["streams"]["cmd"]["topic"] == "/cmd_vel"
+    assert demo.manifest["streams"]["planner_cmd"]["topic"] == "/move_base/cmd_vel"
     # the planner stream ends at 0.9 s: 0.5 s later its value is stale (NaN)
     late = (demo.stamp_ns - T0) > 1400 * MS
     assert np.isnan(demo.planner_command[late]).all()
@@ -274,7 +274,7 @@ def test_several_connections_for_one_topic(tmp_path: Path) -> None:
                 conns[key] = w.add_connection(topic, msg.__msgtype__, typestore=ts, callerid=caller)
             w.write(conns[key], t, ts.serialize_ros1(msg, msg.__msgtype__))
     demo = load([path], tmp_path / "demo")
-    assert demo.manifest["topics"]["cmd"]["messages"] == 40
+    assert demo.manifest["streams"]["cmd"]["messages"] == 40
 
 
 def test_custom_types_are_ignored_and_undefined_ros2_types_use_the_distro_store(
@@ -308,7 +308,8 @@ def test_custom_type_with_definition_on_a_ros1_bag(tmp_path: Path) -> None:
     ev = basic_events(1.0)
     ev.add("/mode", T0, lambda ts: ts.types["acme_msgs/msg/Mode"](state=1))
     demo = load([ev.write(tmp_path / "custom.bag", typestore=ts)], tmp_path / "demo")
-    assert "/mode" not in [t["topic"] for t in demo.manifest["topics"].values()]
+    assert "/mode" not in [t["topic"] for t in demo.manifest["streams"].values()]
+    assert "/mode" not in demo.manifest["topics"]
 
 
 def test_nan_odometry_messages_are_skipped_and_counted(tmp_path: Path) -> None:
@@ -332,7 +333,7 @@ def test_unstamped_headers_use_record_time(tmp_path: Path) -> None:
         for topic, t, b in ev.items
     ]
     demo = load([ev.write(tmp_path / "zero.bag")], tmp_path / "demo")
-    assert "record time for 10 unstamped" in demo.manifest["topics"]["scan"]["stamp"]
+    assert "record time for 10 unstamped" in demo.manifest["streams"]["scan"]["stamp"]
     assert demo.stamp_ns[0] == T0 + 7 * MS
 
 

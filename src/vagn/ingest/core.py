@@ -167,11 +167,12 @@ class _Reader:
         self.odom_frames: tuple[str, str] | None = None
         self.plan_frame: str | None = None
         self.image_encodings: Counter[str] = Counter()
-        self.has_static_tf = TF_STATIC_TOPIC in topics
+        self.tf_types: dict[str, set[str]] = {}
 
     # -- reading -----------------------------------------------------------------------------
     def read_static_tf(self, bag: BagFile) -> None:
-        for _topic, _type, _t, msg in bag.messages({TF_STATIC_TOPIC: set(c.TF_TYPES)}):
+        for topic, msgtype, _t, msg in bag.messages({TF_STATIC_TOPIC: set(c.TF_TYPES)}):
+            self.tf_types.setdefault(topic, set()).add(msgtype)
             for parent, child, stamp, t, q in c.transforms(msg):
                 self.tf.add(parent, child, stamp, t, q, static=True)
 
@@ -188,6 +189,7 @@ class _Reader:
         for topic, msgtype, record_ns, msg in bag.messages(wanted):
             role = self.role_of.get(topic)
             if role is None:  # /tf
+                self.tf_types.setdefault(topic, set()).add(msgtype)
                 for parent, child, stamp, t, q in c.transforms(msg):
                     self.tf.add(parent, child, stamp, t, q, static=False)
             else:
@@ -387,7 +389,8 @@ class _Reader:
             "image_size": list(ing.image_size) if images is not None else None,
             "has_images": images is not None,
             "has_planner_cmd": bool(np.isfinite(planner_command).any()),
-            "topics": self._topic_manifest(),
+            "topics": self._topics_used(),
+            "streams": self._topic_manifest(),
             "frames": {
                 "odom": self.odom_frames[0] if self.odom_frames else None,
                 "base": self._base_frame(),
@@ -427,7 +430,14 @@ class _Reader:
         }
         return arrays, manifest
 
+    def _topics_used(self) -> dict[str, str]:
+        """topic → message type, for every topic the demo was built from."""
+        used = {ch.topic: "/".join(ch.msgtypes) for ch in self.choices.values()}
+        used.update({topic: "/".join(sorted(t)) for topic, t in self.tf_types.items()})
+        return used
+
     def _topic_manifest(self) -> dict[str, Any]:
+        """role → the topic, type, time source, message count and why it was chosen."""
         out = {}
         for role, ch in self.choices.items():
             s = self.streams[role]

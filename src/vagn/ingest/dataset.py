@@ -67,6 +67,7 @@ REQUIRED_KEYS = (
     "num_steps",
     "sources",
     "topics",
+    "streams",
     "rate_hz",
     "image_size",
     "dropped_steps",
@@ -219,7 +220,7 @@ class Demo:
             f"({m['dropped_steps'].get('total', 0)} dropped)",
             "  sources: "
             + ", ".join(f"{Path(s['path']).name} [{s['storage']}]" for s in m["sources"]),
-            "  topics: " + ", ".join(f"{k}={v['topic']}" for k, v in m["topics"].items()),
+            "  topics: " + ", ".join(f"{k}={v['topic']}" for k, v in m["streams"].items()),
             f"  scan: {m['scan']['num_beams']} beams, mounting from {m['scan']['mounting']['source']}",
             f"  images: {'{}×{}'.format(*m['image_size']) if self.has_images else 'none'}",
             f"  plan: {m.get('plan_source', '?')}",
