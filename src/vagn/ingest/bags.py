@@ -33,8 +33,9 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 IDL_SEPARATOR = "=" * 80 + "\n"
 
-# Types the Noetic store lacks but every ROS1 robot has; used only for bags without definitions.
-_ROS1_FALLBACK_TYPES = {
+# Types rosbags' Noetic store lacks but every ROS1 robot has (tf2_msgs and the old tf message);
+# used for ROS1 data without definitions, and by the bag writer.
+ROS1_EXTRA_TYPES = {
     "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms",
     "tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms",
 }
@@ -229,7 +230,7 @@ class BagFile:
             if self.ros_version == 1:
                 fallback = get_typestore(Stores.ROS1_NOETIC)
                 types.update(fallback.fielddefs)
-                for name, text in _ROS1_FALLBACK_TYPES.items():
+                for name, text in ROS1_EXTRA_TYPES.items():
                     types.update(get_types_from_msg(text, name))
             else:
                 types.update(get_typestore(Stores.ROS2_HUMBLE).fielddefs)

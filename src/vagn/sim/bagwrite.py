@@ -19,21 +19,18 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from vagn.ingest.bags import ROS1_EXTRA_TYPES
+
 Storage = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"]
 STORAGES: tuple[Storage, ...] = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2")
 
-# Debian/Noetic's tf2_msgs and the old tf message; rosbags' Noetic store lacks both.
-_ROS1_EXTRA_TYPES = {
-    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms",
-    "tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms",
-}
 
 
 def ros1_typestore() -> Typestore:
     """ROS1 Noetic's message types, with tf2_msgs/TFMessage and tf/tfMessage added."""
     store = get_typestore(Stores.ROS1_NOETIC)
     types: dict[str, Any] = {}
-    for name, text in _ROS1_EXTRA_TYPES.items():
+    for name, text in ROS1_EXTRA_TYPES.items():
         types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
