@@ -128,6 +128,25 @@ def info(path: Annotated[Path, typer.Argument(help="a bag, or a demo directory")
     out_console.print(describe(path), highlight=False, markup=False)
 
 
+@app.command("plan-case")
+def plan_case(
+    cases: Annotated[
+        Path, typer.Argument(help="JSON Lines, one planning case a line (specs/plan_case.md)")
+    ],
+    no_trajectories: Annotated[
+        bool, typer.Option("--no-trajectories", help="leave the per-sample list out")
+    ] = False,
+) -> None:
+    """Print, per case, the command the ROS planner would choose and every sample's critic costs.
+
+    Example: vagn plan-case cases.jsonl --no-trajectories
+    """
+    from vagn.planners.plan_cases import plan_cases
+
+    for line in plan_cases(cases, with_trajectories=not no_trajectories):
+        print(line)
+
+
 def main() -> None:
     """Entry point: click handles usage errors (exit 2) and --help; vagn's own bad-input errors
     print one line and exit 2."""

@@ -51,7 +51,9 @@ class PlanCase:
 
         def vector(value: Any, path: str, lengths: tuple[int, ...]) -> list[float]:
             if not isinstance(value, list) or len(value) not in lengths:
-                raise VagnError(f"{where}: '{path}' must be a list of {' or '.join(map(str, lengths))} numbers")
+                raise VagnError(
+                    f"{where}: '{path}' must be a list of {' or '.join(map(str, lengths))} numbers"
+                )
             return [number(v, f"{path}[{i}]") for i, v in enumerate(value)]
 
         planner = need(data, "planner", "planner")
@@ -76,7 +78,9 @@ class PlanCase:
         if "costs" in cm:
             costs = cm["costs"]
             if not isinstance(costs, list) or len(costs) != size_x * size_y:
-                raise VagnError(f"{where}: 'costmap.costs' must hold size_x*size_y = {size_x * size_y} values")
+                raise VagnError(
+                    f"{where}: 'costmap.costs' must hold size_x*size_y = {size_x * size_y} values"
+                )
             arr = np.asarray(costs)
             if arr.dtype.kind not in "iu" or arr.min() < 0 or arr.max() > 255:
                 raise VagnError(f"{where}: 'costmap.costs' must be integers 0..255")
@@ -93,8 +97,14 @@ class PlanCase:
                 raise VagnError(f"{where}: 'costmap.lethal_cells[{i}]' = {cell} is outside the map")
             master[my, mx] = LETHAL
         infl = need(data, "inflation", "inflation")
-        inflation_radius = number(need(infl, "inflation_radius", "inflation.inflation_radius"), "inflation.inflation_radius")
-        scaling = number(need(infl, "cost_scaling_factor", "inflation.cost_scaling_factor"), "inflation.cost_scaling_factor")
+        inflation_radius = number(
+            need(infl, "inflation_radius", "inflation.inflation_radius"),
+            "inflation.inflation_radius",
+        )
+        scaling = number(
+            need(infl, "cost_scaling_factor", "inflation.cost_scaling_factor"),
+            "inflation.cost_scaling_factor",
+        )
         padding = number(data.get("footprint_padding", 0.01), "footprint_padding")
         if "footprint" in data:
             fp = data["footprint"]
@@ -157,3 +167,10 @@ def read_cases(path: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError as err:
             raise VagnError(f"{path}:{n}: not valid JSON ({err.msg})") from None
     return cases
+
+
+def unwrap(entry: Any) -> Any:
+    """Accept a golden-file line ({"id", "case", "expected"}) as well as a bare case."""
+    if isinstance(entry, dict) and "planner" not in entry and isinstance(entry.get("case"), dict):
+        return entry["case"]
+    return entry

@@ -43,7 +43,9 @@ class Grid:
             return mx, my
         return None
 
-    def world_to_map_many(self, wx: np.ndarray, wy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def world_to_map_many(
+        self, wx: np.ndarray, wy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorized worldToMap: (mx, my, valid)."""
         fx = (wx - self.origin_x) / self.resolution
         fy = (wy - self.origin_y) / self.resolution
@@ -108,8 +110,12 @@ def footprint_radii(footprint: np.ndarray) -> tuple[float, float]:
     return lo, hi
 
 
-def inflation_cost(distance_cells: np.ndarray, resolution: float, inscribed_radius: float,
-                   cost_scaling_factor: float) -> np.ndarray:
+def inflation_cost(
+    distance_cells: np.ndarray,
+    resolution: float,
+    inscribed_radius: float,
+    cost_scaling_factor: float,
+) -> np.ndarray:
     """InflationLayer::computeCost for distances in cells (uint8 costs)."""
     d = np.asarray(distance_cells, dtype=np.float64)
     factor = np.exp(-cost_scaling_factor * (d * resolution - inscribed_radius))
@@ -138,7 +144,9 @@ def inflate(
     distance = distance_transform_edt(~lethal)
     cell_radius = math.ceil(inflation_radius / resolution)
     reach = distance <= cell_radius
-    cost = inflation_cost(np.where(reach, distance, 0.0), resolution, inscribed_radius, cost_scaling_factor)
+    cost = inflation_cost(
+        np.where(reach, distance, 0.0), resolution, inscribed_radius, cost_scaling_factor
+    )
     unknown = master == NO_INFORMATION
     raised = np.maximum(master, cost)
     new = np.where(unknown, np.where(cost >= INSCRIBED, cost, master), raised)
@@ -174,7 +182,10 @@ def bresenham(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:
 def oriented_footprint(footprint: np.ndarray, x: float, y: float, theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     return np.column_stack(
-        [x + (footprint[:, 0] * c - footprint[:, 1] * s), y + (footprint[:, 0] * s + footprint[:, 1] * c)]
+        [
+            x + (footprint[:, 0] * c - footprint[:, 1] * s),
+            y + (footprint[:, 0] * s + footprint[:, 1] * c),
+        ]
     )
 
 
@@ -187,7 +198,11 @@ def footprint_cells(grid: Grid, polygon_world: np.ndarray, fill: bool) -> list[t
     after a stable sort by x, and fills from the lower to just below the upper cell).
     """
     if len(polygon_world) <= 1:
-        cell = grid.world_to_map(float(polygon_world[0][0]), float(polygon_world[0][1])) if len(polygon_world) else None
+        cell = (
+            grid.world_to_map(float(polygon_world[0][0]), float(polygon_world[0][1]))
+            if len(polygon_world)
+            else None
+        )
         return [cell] if cell is not None else []
     cells: list[tuple[int, int]] = []
     n = len(polygon_world)
@@ -195,7 +210,9 @@ def footprint_cells(grid: Grid, polygon_world: np.ndarray, fill: bool) -> list[t
         a = grid.world_to_map(float(polygon_world[i][0]), float(polygon_world[i][1]))
         if a is None:
             return cells
-        b = grid.world_to_map(float(polygon_world[(i + 1) % n][0]), float(polygon_world[(i + 1) % n][1]))
+        b = grid.world_to_map(
+            float(polygon_world[(i + 1) % n][0]), float(polygon_world[(i + 1) % n][1])
+        )
         if b is None:
             return cells
         cells.extend(bresenham(a[0], a[1], b[0], b[1]))

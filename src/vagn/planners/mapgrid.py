@@ -51,7 +51,9 @@ def plan_seed_cells(grid: Grid, costs: np.ndarray, plan_xy: np.ndarray) -> list[
     return cells
 
 
-def propagate(costs: np.ndarray, seeds: list[tuple[int, int]], within_robot: np.ndarray | None = None) -> np.ndarray:
+def propagate(
+    costs: np.ndarray, seeds: list[tuple[int, int]], within_robot: np.ndarray | None = None
+) -> np.ndarray:
     """MapGrid::computeTargetDistance from `seeds` (all at 0): an int64 grid [my, mx]."""
     size_y, size_x = costs.shape
     n = size_x * size_y

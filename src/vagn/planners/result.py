@@ -23,7 +23,9 @@ class ScoredSample:
             "vy": self.vy,
             "vth": self.vth,
             "cost": self.cost,
-            "critics": {k: {"raw": raw, "scale": scale} for k, (raw, scale) in self.critics.items()},
+            "critics": {
+                k: {"raw": raw, "scale": scale} for k, (raw, scale) in self.critics.items()
+            },
         }
 
 

@@ -44,7 +44,9 @@ def outline_costs(
     for k in range(int(den.max(initial=-1)) + 1):
         active = k <= den
         # edges that are done keep stepping past their end: clip, they are masked anyway
-        cell = costs[np.clip(cy, 0, grid.size_y - 1), np.clip(cx, 0, grid.size_x - 1)].astype(np.int64)
+        cell = costs[np.clip(cy, 0, grid.size_y - 1), np.clip(cx, 0, grid.size_x - 1)].astype(
+            np.int64
+        )
         bad = active & ((cell == LETHAL) | (cell == NO_INFORMATION))
         hit |= bad.any(axis=1)
         worst = np.maximum(worst, np.where(active, cell, 0))

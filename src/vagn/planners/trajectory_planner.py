@@ -142,11 +142,17 @@ class TpParams:
                     try:
                         value = tuple(float(v) for v in value.split(","))
                     except ValueError:
-                        raise VagnError(f"params: 'y_vels' must be comma-separated numbers") from None
+                        raise VagnError(
+                            "params: 'y_vels' must be comma-separated numbers"
+                        ) from None
                 else:
                     value = tuple(float(v) for v in value)
             elif isinstance(default, int):
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+                if (
+                    isinstance(value, bool)
+                    or not isinstance(value, (int, float))
+                    or int(value) != value
+                ):
                     raise VagnError(f"params: '{name}' must be an integer")
                 value = int(min(max(int(value), lo), hi))
             else:
@@ -185,7 +191,9 @@ class TrajectoryPlannerModel:
         self.case = case
         self.p = TpParams.from_params(case.params)
         if self.p.heading_scoring:
-            raise VagnError("params: heading_scoring true is not modelled by vagn (ROS default false)")
+            raise VagnError(
+                "params: heading_scoring true is not modelled by vagn (ROS default false)"
+            )
         applied = meter_scoring_applied
         if applied is None:
             applied = True if self.p.meter_scoring is None else bool(self.p.meter_scoring)
@@ -208,7 +216,9 @@ class TrajectoryPlannerModel:
         return plan
 
     # -- sampling -----------------------------------------------------------------------------
-    def _window(self, x: float, y: float, vx: float, vth: float, goal: np.ndarray) -> tuple[float, ...]:
+    def _window(
+        self, x: float, y: float, vx: float, vth: float, goal: np.ndarray
+    ) -> tuple[float, ...]:
         p = self.p
         max_vel_x = p.max_vel_x
         goal_dist = math.hypot(goal[0] - x, goal[1] - y)
@@ -256,8 +266,14 @@ class TrajectoryPlannerModel:
         return _Samples(zeros, zeros.copy(), np.asarray(limited), np.asarray(raw))
 
     # -- rollouts -----------------------------------------------------------------------------
-    def _score(self, s: _Samples, start: tuple[float, float, float], vel: tuple[float, float, float],
-               grids: tuple[np.ndarray, np.ndarray], plan: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    def _score(
+        self,
+        s: _Samples,
+        start: tuple[float, float, float],
+        vel: tuple[float, float, float],
+        grids: tuple[np.ndarray, np.ndarray],
+        plan: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Costs of a batch of samples (−1 collision/off map, −2 no path), the end poses, and
         each critic's raw value."""
         p, c = self.p, self.case
@@ -266,7 +282,12 @@ class TrajectoryPlannerModel:
         if p.heading_scoring:
             steps = np.full(n_samples, int(p.sim_time / p.sim_granularity + 0.5))
         else:
-            steps = (np.maximum(vmag * p.sim_time / p.sim_granularity, np.abs(s.vth) / p.angular_sim_granularity) + 0.5).astype(np.int64)
+            steps = (
+                np.maximum(
+                    vmag * p.sim_time / p.sim_granularity, np.abs(s.vth) / p.angular_sim_granularity
+                )
+                + 0.5
+            ).astype(np.int64)
         steps = np.maximum(steps, 1)
         dt = p.sim_time / steps
         n_max = int(steps.max())
@@ -291,10 +312,16 @@ class TrajectoryPlannerModel:
         px, py, pth = xs[live], ys[live], ths[live]
         mx, my, on_map = c.grid.world_to_map_many(px, py)
         fc, fc_ok = outline_costs(c.grid, c.costs, c.footprint, px, py, pth)
-        centre = np.where(on_map, c.costs[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0).astype(np.float64)
+        centre = np.where(
+            on_map, c.costs[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0
+        ).astype(np.float64)
         path_grid, goal_grid = grids
-        pd = np.where(on_map, path_grid[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0).astype(np.float64)
-        gd = np.where(on_map, goal_grid[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0).astype(np.float64)
+        pd = np.where(
+            on_map, path_grid[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0
+        ).astype(np.float64)
+        gd = np.where(
+            on_map, goal_grid[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0
+        ).astype(np.float64)
         if p.simple_attractor:
             gx, gy = plan[-1, 0], plan[-1, 1]
             gd = (px - gx) * (px - gx) + (py - gy) * (py - gy)
@@ -314,7 +341,9 @@ class TrajectoryPlannerModel:
         code = per_sample(code_pt, 0)
         failed = code != 0
         first_fail = np.where(failed.any(axis=1), np.argmax(failed, axis=1), n_max)
-        fail_code = np.take_along_axis(code, np.minimum(first_fail, n_max - 1)[:, None], axis=1)[:, 0]
+        fail_code = np.take_along_axis(code, np.minimum(first_fail, n_max - 1)[:, None], axis=1)[
+            :, 0
+        ]
         occ = per_sample(occ_pt, 0.0).max(axis=1)
         last = steps - 1
         rows = np.arange(n_samples)
@@ -334,7 +363,7 @@ class TrajectoryPlannerModel:
             return PlanResult(False, (0.0, 0.0, 0.0), -1.0, -1, [])
         # findBestPath stores pose and twist as float32 (Eigen::Vector3f)
         x, y, th = (float(F32(v)) for v in c.pose)
-        vel = tuple(float(F32(v)) for v in c.vel)
+        vel = (float(F32(c.vel[0])), float(F32(c.vel[1])), float(F32(c.vel[2])))
         within = np.zeros(c.costs.shape, dtype=bool)
         for cx, cy in footprint_cells(c.grid, oriented_footprint(c.footprint, x, y, th), fill=True):
             within[cy, cx] = True
@@ -356,7 +385,11 @@ class TrajectoryPlannerModel:
                         "goal_dist": (float(critics["goal_dist"][i]), self.gdist_scale),
                         "occ": (float(critics["occ"][i]), p.occdist_scale),
                     }
-                listed.append(ScoredSample(float(s.vx[i]), float(s.vy[i]), float(s.vth[i]), float(costs[i]), crit))
+                listed.append(
+                    ScoredSample(
+                        float(s.vx[i]), float(s.vy[i]), float(s.vth[i]), float(costs[i]), crit
+                    )
+                )
             return base
 
         start = (x, y, th)
@@ -380,7 +413,9 @@ class TrajectoryPlannerModel:
             if not (raw > dth or raw < -dth):
                 continue
             ex, ey, eth = ends_r[i]
-            cell = c.grid.world_to_map(ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth))
+            cell = c.grid.world_to_map(
+                ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth)
+            )
             if cell is None:
                 continue
             ahead = float(goal_grid[cell[1], cell[0]])
@@ -397,24 +432,36 @@ class TrajectoryPlannerModel:
         if best_cost < 0:
             return PlanResult(False, (0.0, 0.0, 0.0), best_cost, best, listed)
         chosen = listed[best]
-        return PlanResult(True, (chosen.vx, chosen.vy, _ros_yaw_roundtrip(chosen.vth)), best_cost, best, listed)
+        return PlanResult(
+            True, (chosen.vx, chosen.vy, _ros_yaw_roundtrip(chosen.vth)), best_cost, best, listed
+        )
 
-    def _strafe(self, listed: list[ScoredSample], add: Any, start: tuple[float, float, float],
-                vel: tuple[float, ...], grids: tuple[np.ndarray, np.ndarray], plan: np.ndarray,
-                best: int, best_cost: float) -> tuple[int, float]:
+    def _strafe(
+        self,
+        listed: list[ScoredSample],
+        add: Any,
+        start: tuple[float, float, float],
+        vel: tuple[float, float, float],
+        grids: tuple[np.ndarray, np.ndarray],
+        plan: np.ndarray,
+        best: int,
+        best_cost: float,
+    ) -> tuple[int, float]:
         """Phase S (holonomic only): strafes at y_vels, toward open space."""
         p, c = self.p, self.case
         vy = np.asarray(p.y_vels, dtype=np.float64)
         zeros = np.zeros(len(vy))
         strafe = _Samples(zeros, vy, zeros.copy(), zeros.copy())
-        cost_s, ends_s, crit_s = self._score(strafe, start, vel, grids, plan)  # type: ignore[arg-type]
+        cost_s, ends_s, crit_s = self._score(strafe, start, vel, grids, plan)
         base = add(strafe, cost_s, crit_s)
         heading_dist = math.inf
         for i, cost in enumerate(cost_s):
             if not (cost >= 0 and (cost <= best_cost or best_cost < 0)):
                 continue
             ex, ey, eth = ends_s[i]
-            cell = c.grid.world_to_map(ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth))
+            cell = c.grid.world_to_map(
+                ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth)
+            )
             if cell is None:
                 continue
             ahead = float(grids[1][cell[1], cell[0]])
@@ -425,8 +472,14 @@ class TrajectoryPlannerModel:
 
 def _ramp(target: np.ndarray, current: np.ndarray, acc: float, dt: np.ndarray) -> np.ndarray:
     """computeNewVelocity: move toward the sample by at most acc·dt."""
-    return np.where(target - current >= 0, np.minimum(target, current + acc * dt), np.maximum(target, current - acc * dt))
+    return np.where(
+        target - current >= 0,
+        np.minimum(target, current + acc * dt),
+        np.maximum(target, current - acc * dt),
+    )
 
 
-def plan_trajectory_planner(case: PlanCase, meter_scoring_applied: bool | None = None) -> PlanResult:
+def plan_trajectory_planner(
+    case: PlanCase, meter_scoring_applied: bool | None = None
+) -> PlanResult:
     return TrajectoryPlannerModel(case, meter_scoring_applied).plan()
