@@ -25,7 +25,6 @@ Storage = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"]
 STORAGES: tuple[Storage, ...] = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2")
 
 
-
 def ros1_typestore() -> Typestore:
     """ROS1 Noetic's message types, with tf2_msgs/TFMessage and tf/tfMessage added."""
     store = get_typestore(Stores.ROS1_NOETIC)
