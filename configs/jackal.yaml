@@ -7,7 +7,7 @@ robot:
   # The footprint polygon (m, robot frame) shared by the planners, the simulator and the
   # demonstrator: the Jackal's 0.42 m × 0.33 m body, as in jackal_navigation.
   footprint: [[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]]
-  footprint_padding_m: 0.01        # costmap_2d's footprint_padding (ROS default)
+  footprint_padding_m: 0.1         # costmap_2d's footprint_padding (Jackal; ROS default 0.01)
   max_vel_x_mps: 2.0               # the Jackal's top speed
   min_vel_x_mps: 0.0
   max_vel_theta_radps: 4.0
@@ -47,3 +47,8 @@ local_costmap:                     # move_base's local costmap (rolling window)
   width_m: 10.0
   height_m: 10.0
   resolution_m: 0.05
+  obstacle_range_m: 2.5            # obstacle layer: returns nearer than this mark lethal cells
+  raytrace_range_m: 3.0            # ... and rays clear up to this far
+  cost_scaling_factor: 10.0        # inflation layer
+  inflation_radius_m: 0.30         # used when inflation_radius is not tuned
+  inflation_layer: inflater_layer  # the inflation plugin's name on the robot

@@ -34,7 +34,7 @@ class RobotConfig:
         (0.21, 0.165),
         (0.21, -0.165),
     )
-    footprint_padding_m: float = 0.01
+    footprint_padding_m: float = 0.1  #: the Jackal's local costmap (ROS default 0.01)
     max_vel_x_mps: float = 2.0
     min_vel_x_mps: float = 0.0
     max_vel_theta_radps: float = 4.0
@@ -111,6 +111,13 @@ class LocalCostmapConfig:
     width_m: float = 10.0
     height_m: float = 10.0
     resolution_m: float = 0.05
+    obstacle_range_m: float = 2.5  #: the Jackal's obstacle layer (ROS default 2.5)
+    raytrace_range_m: float = 3.0  #: ROS default 3.0
+    cost_scaling_factor: float = 10.0  #: the inflation layer's (ROS default 10)
+    inflation_radius_m: float = 0.30  #: used when inflation_radius is not tuned (Jackal 0.30)
+    inflation_layer: str = (
+        "inflater_layer"  #: the plugin's name on the robot (Jackal: inflater_layer)
+    )
 
     @property
     def plan_clip_radius_m(self) -> float:

@@ -356,7 +356,17 @@ class TrajectoryPlannerModel:
         return cost, ends, critics
 
     # -- one cycle ----------------------------------------------------------------------------
-    def plan(self) -> PlanResult:
+    def grids(self) -> tuple[np.ndarray, np.ndarray]:
+        """The path and goal grids of this cycle (they depend on the costmap, the pose and the
+        plan, not on the other parameters, so a replay caches them)."""
+        c = self.case
+        x, y, th = (float(F32(v)) for v in c.pose)
+        within = np.zeros(c.costs.shape, dtype=bool)
+        for cx, cy in footprint_cells(c.grid, oriented_footprint(c.footprint, x, y, th), fill=True):
+            within[cy, cx] = True
+        return path_and_goal_grids(c.grid, c.costs, self._plan()[:, :2], within)
+
+    def plan(self, grids: tuple[np.ndarray, np.ndarray] | None = None) -> PlanResult:
         p, c = self.p, self.case
         plan = self._plan()
         if len(plan) == 0:
@@ -364,10 +374,8 @@ class TrajectoryPlannerModel:
         # findBestPath stores pose and twist as float32 (Eigen::Vector3f)
         x, y, th = (float(F32(v)) for v in c.pose)
         vel = (float(F32(c.vel[0])), float(F32(c.vel[1])), float(F32(c.vel[2])))
-        within = np.zeros(c.costs.shape, dtype=bool)
-        for cx, cy in footprint_cells(c.grid, oriented_footprint(c.footprint, x, y, th), fill=True):
-            within[cy, cx] = True
-        grids = path_and_goal_grids(c.grid, c.costs, plan[:, :2], within)
+        if grids is None:
+            grids = self.grids()
         vx_min, dvx, th_min, dth = self._window(x, y, vel[0], vel[2], plan[-1])
 
         listed: list[ScoredSample] = []

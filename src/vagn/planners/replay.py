@@ -1,0 +1,182 @@
+"""Batched replay: the planner re-run on every demonstration step with a candidate parameter set.
+
+Each step is replayed from a fresh planner state (no oscillation, stuck or escape flags), on the
+local costmap move_base had at that moment (`vagn.planners.local_costmap`), from the step's pose,
+odometry velocity and clipped plan. What does not depend on the tuned parameters is computed once
+per step (`build_steps`); what depends on inflation_radius only through ceil(radius/res) — the
+costs and the path/goal grids — is cached per step and per that integer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vagn.config import Config
+from vagn.ingest.dataset import Demo
+from vagn.planners.case import PlanCase
+from vagn.planners.costmap import footprint_radii, inflation_cost, padded_footprint
+from vagn.planners.local_costmap import ObstacleWindow, RollingObstacleLayer
+from vagn.planners.result import PlanResult
+
+
+@dataclass
+class ReplayStep:
+    """One demonstration step, ready to be planned on."""
+
+    window: ObstacleWindow
+    pose: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    plan: np.ndarray  #: M×3 in the odometry frame, as move_base handed it to the planner
+    command: tuple[float, float]  #: the demonstrated (v, ω)
+    footprint: np.ndarray  #: padded polygon
+    inscribed_radius: float
+    circumscribed_radius: float
+    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+
+    def costs(self, inflation_radius: float, cost_scaling_factor: float) -> np.ndarray:
+        """The inflated master grid for this inflation radius (cached per ceil(radius/res))."""
+        res = self.window.grid.resolution
+        cells = math.ceil(inflation_radius / res)
+        key = ("costs", cells, cost_scaling_factor)
+        if key not in self._cache:
+            d = self.window.distance_cells
+            reach = d <= cells
+            cost = inflation_cost(
+                np.where(reach, d, 0.0), res, self.inscribed_radius, cost_scaling_factor
+            )
+            self._cache[key] = np.where(reach, cost, 0).astype(np.uint8)
+        return self._cache[key]
+
+    def case(
+        self,
+        planner: str,
+        params: dict[str, Any],
+        inflation_radius: float,
+        cost_scaling_factor: float,
+    ) -> PlanCase:
+        return PlanCase(
+            planner=planner,
+            grid=self.window.grid,
+            costs=self.costs(inflation_radius, cost_scaling_factor),
+            footprint=self.footprint,
+            inscribed_radius=self.inscribed_radius,
+            circumscribed_radius=self.circumscribed_radius,
+            pose=self.pose,
+            vel=self.vel,
+            plan=self.plan,
+            params=params,
+            inflation_radius=inflation_radius,
+            cost_scaling_factor=cost_scaling_factor,
+        )
+
+
+def build_steps(demo: Demo, config: Config, *, single_scan: bool = False) -> list[ReplayStep]:
+    """The replay steps of a demo: its scans accumulated into move_base's local costmap."""
+    lc = config.local_costmap
+    layer = RollingObstacleLayer(
+        lc.width_m,
+        lc.height_m,
+        lc.resolution_m,
+        lc.obstacle_range_m,
+        lc.raytrace_range_m,
+        single_scan=single_scan,
+    )
+    footprint = padded_footprint(
+        np.asarray(config.robot.footprint), config.robot.footprint_padding_m
+    )
+    inscribed, circumscribed = footprint_radii(footprint)
+    mount = demo.manifest["scan"]["mounting"]
+    mount_xyz = np.asarray(mount["translation"], dtype=np.float64)
+    steps = []
+    for i in range(demo.num_steps):
+        x, y, th = (float(v) for v in demo.pose[i])
+        c, s = math.cos(th), math.sin(th)
+        local = demo.scan_points(i)
+        pts = np.column_stack(
+            [
+                x + c * local[:, 0] - s * local[:, 1],
+                y + s * local[:, 0] + c * local[:, 1],
+                np.full(len(local), mount_xyz[2]),
+            ]
+        )
+        sensor = (
+            x + c * mount_xyz[0] - s * mount_xyz[1],
+            y + s * mount_xyz[0] + c * mount_xyz[1],
+            float(mount_xyz[2]),
+        )
+        window = layer.update((x, y, th), sensor, pts, footprint)
+        vx, vy, vth = (float(v) for v in demo.velocity[i])
+        steps.append(
+            ReplayStep(
+                window=window,
+                pose=(x, y, th),
+                vel=(vx, vy, vth),
+                plan=np.asarray(demo.plan(i)),
+                command=(float(demo.command[i, 0]), float(demo.command[i, 1])),
+                footprint=footprint,
+                inscribed_radius=inscribed,
+                circumscribed_radius=circumscribed,
+            )
+        )
+    return steps
+
+
+def plan_step(
+    step: ReplayStep,
+    planner: str,
+    params: dict[str, Any],
+    inflation_radius: float,
+    cost_scaling_factor: float,
+) -> PlanResult:
+    """One step's planning decision with a parameter set (path/goal grids cached)."""
+    case = step.case(planner, params, inflation_radius, cost_scaling_factor)
+    if planner == "trajectory_planner":
+        from vagn.planners.trajectory_planner import TrajectoryPlannerModel
+
+        model = TrajectoryPlannerModel(case)
+        key = (
+            "grids",
+            math.ceil(inflation_radius / step.window.grid.resolution),
+            cost_scaling_factor,
+        )
+        if key not in step._cache:
+            step._cache[key] = model.grids()
+        return model.plan(step._cache[key])
+    from vagn.planners.dwa import plan_dwa
+
+    return plan_dwa(case)
+
+
+def replay(
+    steps: Sequence[ReplayStep],
+    planner: str,
+    params: dict[str, Any],
+    inflation_radius: float,
+    cost_scaling_factor: float,
+) -> np.ndarray:
+    """The commands (N×3: vx, vy, vth) the planner gives on every step with one parameter set."""
+    out = np.zeros((len(steps), 3))
+    for i, step in enumerate(steps):
+        out[i] = plan_step(step, planner, params, inflation_radius, cost_scaling_factor).cmd
+    return out
+
+
+def replay_population(
+    steps: Sequence[ReplayStep],
+    planner: str,
+    population: Sequence[dict[str, Any]],
+    inflation_radii: Sequence[float],
+    cost_scaling_factor: float,
+) -> np.ndarray:
+    """Commands for a whole CMA-ES population at once: P×N×3."""
+    return np.stack(
+        [
+            replay(steps, planner, params, radius, cost_scaling_factor)
+            for params, radius in zip(population, inflation_radii)
+        ]
+    )
