@@ -32,7 +32,12 @@ def model(params: dict[str, object], vel: list[float]) -> TrajectoryPlannerModel
 
 def steps_of(m: TrajectoryPlannerModel, vx: np.ndarray, vth: np.ndarray) -> np.ndarray:
     p = m.p
-    n = (np.maximum(np.abs(vx) * p.sim_time / p.sim_granularity, np.abs(vth) / p.angular_sim_granularity) + 0.5).astype(int)
+    n = (
+        np.maximum(
+            np.abs(vx) * p.sim_time / p.sim_granularity, np.abs(vth) / p.angular_sim_granularity
+        )
+        + 0.5
+    ).astype(int)
     return np.maximum(n, 1)
 
 
@@ -49,7 +54,14 @@ def test_example_1_window_samples_and_step_counts() -> None:
     assert len(fwd.vx) == 120
     straight = fwd.vx[::20]
     assert straight.tolist() == pytest.approx(
-        [0.17500001192092896, 0.22500001192092894, 0.27500001192092893, 0.3250000119209289, 0.3750000119209289, 0.4250000119209289],
+        [
+            0.17500001192092896,
+            0.22500001192092894,
+            0.27500001192092893,
+            0.3250000119209289,
+            0.3750000119209289,
+            0.4250000119209289,
+        ],
         abs=1e-16,
     )
     assert steps_of(m, straight, np.zeros(6)).tolist() == [18, 23, 28, 33, 38, 43]
@@ -62,12 +74,17 @@ def test_example_1_window_samples_and_step_counts() -> None:
 
 def test_example_1_rollouts() -> None:
     m = model(EX1, [0.3, 0.0, 0.0])
-    from vagn.planners.trajectory_planner import _Samples
     from vagn.planners.mapgrid import path_and_goal_grids
+    from vagn.planners.trajectory_planner import _Samples
 
     grids = path_and_goal_grids(m.case.grid, m.case.costs, m.case.plan[:, :2])
     vel = (float(np.float32(0.3)), 0.0, 0.0)
-    s = _Samples(np.array([0.175, 0.4250000119209289, 0.0]), np.zeros(3), np.array([0.0, 0.14315789473684212, -0.314]), np.zeros(3))
+    s = _Samples(
+        np.array([0.175, 0.4250000119209289, 0.0]),
+        np.zeros(3),
+        np.array([0.0, 0.14315789473684212, -0.314]),
+        np.zeros(3),
+    )
     _, ends, _ = m._score(s, (0.0, 0.0, 0.0), vel, grids, m.case.plan)
     assert ends[0, 0] == pytest.approx(0.330556, abs=1e-6)
     assert ends[1] == pytest.approx([0.819428, 0.112607, 0.279657], abs=1e-6)
@@ -78,15 +95,21 @@ def test_example_1_rollouts() -> None:
 
 def test_example_2_barn_accelerations() -> None:
     m = model({**EX1, "acc_lim_x": 10.0, "acc_lim_theta": 20.0}, [0.3, 0.0, 0.0])
-    vx_min, dvx, th_min, dth = m._window(0.0, 0.0, float(np.float32(0.3)), 0.0, np.array([3.95, 0.0]))
+    vx_min, dvx, th_min, dth = m._window(
+        0.0, 0.0, float(np.float32(0.3)), 0.0, np.array([3.95, 0.0])
+    )
     fwd = m._forward_samples(vx_min, dvx, th_min, dth)
     straight = fwd.vx[::20]
-    assert straight.tolist() == pytest.approx([0.1, 0.18, 0.26, 0.34, 0.42000000000000004, 0.5], abs=1e-9)
+    assert straight.tolist() == pytest.approx(
+        [0.1, 0.18, 0.26, 0.34, 0.42000000000000004, 0.5], abs=1e-9
+    )
     assert steps_of(m, straight, np.zeros(6)).tolist() == [10, 18, 26, 34, 42, 50]
     assert th_min == -1.0 and dth == pytest.approx(0.10526315789473684)
     rot = m._rotate_samples(th_min, dth)
     clamped = rot.vth[:10]
-    assert clamped[:8] == pytest.approx([-1.0, -0.8947, -0.7895, -0.6842, -0.5789, -0.4737, -0.3684, -0.314], abs=1e-4)
+    assert clamped[:8] == pytest.approx(
+        [-1.0, -0.8947, -0.7895, -0.6842, -0.5789, -0.4737, -0.3684, -0.314], abs=1e-4
+    )
     assert steps_of(m, rot.vx[:9], rot.vth[:9]).tolist() == [50, 45, 39, 34, 29, 24, 18, 16, 16]
 
 
@@ -106,7 +129,9 @@ def test_example_4_mapgrid() -> None:
 def test_example_5_meter_scoring() -> None:
     scaled = model({**EX1, "pdist_scale": 0.75, "gdist_scale": 1.0}, [0.0, 0.0, 0.0])
     assert scaled.pdist_scale * 3 + scaled.gdist_scale * 40 == pytest.approx(2.1125)
-    unscaled = model({**EX1, "pdist_scale": 0.75, "gdist_scale": 1.0, "meter_scoring": False}, [0.0, 0.0, 0.0])
+    unscaled = model(
+        {**EX1, "pdist_scale": 0.75, "gdist_scale": 1.0, "meter_scoring": False}, [0.0, 0.0, 0.0]
+    )
     assert unscaled.pdist_scale * 3 + unscaled.gdist_scale * 40 == pytest.approx(42.25)
     explicit = TrajectoryPlannerModel(unscaled.case, meter_scoring_applied=True)
     assert explicit.pdist_scale == pytest.approx(0.0375)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -156,7 +157,7 @@ def test_in_free_space_a_larger_max_vel_x_is_faster() -> None:
             PlanCase.from_dict(straight_case(params, vel=(vmax, 0.0)))
         ).plan()
         speeds.append(result.cmd[0])
-    assert all(b > a for a, b in zip(speeds, speeds[1:])), speeds
+    assert all(b > a for a, b in itertools.pairwise(speeds)), speeds
 
 
 def test_unknown_and_clamped_parameters() -> None:
