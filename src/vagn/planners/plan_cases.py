@@ -6,6 +6,7 @@ import json
 from collections.abc import Iterator
 from pathlib import Path
 
+from vagn.errors import VagnError
 from vagn.planners.case import PlanCase, read_cases, unwrap
 from vagn.planners.result import PlanResult
 
@@ -21,10 +22,30 @@ def decide(case: PlanCase) -> PlanResult:
     return plan_dwa(case)
 
 
+def check_params(case: PlanCase) -> None:
+    """Reject unknown or mistyped parameters before any planning."""
+    if case.planner == "trajectory_planner":
+        from vagn.planners.trajectory_planner import TpParams
+
+        TpParams.from_params(case.params)
+    else:
+        from vagn.planners.dwa import DwaParams
+
+        DwaParams.from_params(case.params)
+
+
 def plan_cases(path: Path, with_trajectories: bool = True) -> Iterator[str]:
     """One JSON result line per case of `path`, in order. Every case is parsed (and bad input
     reported, naming the line and key) before the first result is produced."""
     entries = read_cases(path)
-    cases = [PlanCase.from_dict(unwrap(e), where=f"{path}:{i + 1}") for i, e in enumerate(entries)]
+    cases = []
+    for i, entry in enumerate(entries):
+        where = f"{path}:{i + 1}"
+        case = PlanCase.from_dict(unwrap(entry), where=where)
+        try:
+            check_params(case)
+        except VagnError as err:
+            raise VagnError(f"{where}: {err.message}") from None
+        cases.append(case)
     for case in cases:
         yield json.dumps(decide(case).to_json(with_trajectories))
