@@ -19,8 +19,9 @@ from tests.planners.dwa_reference import reference_plan
 from tests.planners.golden import golden_cases, mismatch
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import Grid, bresenham
-from vagn.planners.dwa import outline_max, plan_dwa
+from vagn.planners.dwa import plan_dwa
 from vagn.planners.result import PlanResult
+from vagn.planners.rollout import outline_max
 
 SCENARIOS = ("free", "obstacles", "boxed", "goal_behind", "plan_leaves_map", "at_rest")
 

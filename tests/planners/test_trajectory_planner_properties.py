@@ -12,7 +12,7 @@ import pytest
 from tests.planners.random_cases import random_tp_case
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import INSCRIBED, LETHAL, oriented_footprint
-from vagn.planners.rollout import outline_costs
+from vagn.planners.rollout import outline_max
 from vagn.planners.trajectory_planner import TpParams, TrajectoryPlannerModel, _Samples
 
 BARN = {
@@ -84,9 +84,9 @@ def test_the_chosen_trajectory_never_enters_lethal_or_inscribed_space(seed: int)
         return
     chosen = result.trajectories[result.best_index]
     pts = chosen_points(model, (chosen.vx, chosen.vy, chosen.vth))
-    worst, valid = outline_costs(
-        case.grid, case.costs, case.footprint, pts[:, 0], pts[:, 1], pts[:, 2]
-    )
+    fx = np.broadcast_to(case.footprint[:, 0], (len(pts), len(case.footprint)))
+    fy = np.broadcast_to(case.footprint[:, 1], (len(pts), len(case.footprint)))
+    worst, valid = outline_max(case.grid, case.costs, fx, fy, pts[:, 0], pts[:, 1], pts[:, 2])
     assert valid.all() and worst.max() < LETHAL
     mx, my, on = case.grid.world_to_map_many(pts[:, 0], pts[:, 1])
     assert on.all() and (case.costs[my, mx] < INSCRIBED).all()

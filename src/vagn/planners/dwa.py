@@ -35,9 +35,11 @@ import numpy as np
 
 from vagn.errors import VagnError
 from vagn.planners.case import PlanCase
-from vagn.planners.costmap import LETHAL, Grid
+from vagn.planners.costmap import Grid
+from vagn.planners.goal_functions import prune_plan, transform_global_plan
 from vagn.planners.mapgrid import path_and_goal_grids, plan_seed_cells, propagate
 from vagn.planners.result import PlanResult, ScoredSample
+from vagn.planners.rollout import outline_max
 
 F32 = np.float32
 F64 = np.float64
@@ -239,29 +241,6 @@ def yaw_roundtrip(yaw: float) -> float:
     return math.atan2(2.0 * (0.0 + w * z), w * w + 0.0 - 0.0 - z * z)
 
 
-def transform_global_plan(plan: np.ndarray, x: float, y: float, grid: Grid) -> np.ndarray:
-    """base_local_planner::transformGlobalPlan (plan already in the costmap frame): from the
-    first pose within half the costmap's larger side, while the previous pose was within it
-    (so the first pose beyond is kept as the last)."""
-    threshold = max(grid.size_x * grid.resolution / 2.0, grid.size_y * grid.resolution / 2.0)
-    sq_threshold = threshold * threshold
-    sq = (x - plan[:, 0]) * (x - plan[:, 0]) + (y - plan[:, 1]) * (y - plan[:, 1])
-    inside = np.flatnonzero(sq <= sq_threshold)
-    if len(inside) == 0:
-        return plan[:0]
-    start = int(inside[0])
-    beyond = np.flatnonzero(sq[start:] > sq_threshold)
-    stop = start + int(beyond[0]) + 1 if len(beyond) else len(plan)
-    return plan[start:stop]
-
-
-def prune_plan(plan: np.ndarray, x: float, y: float) -> np.ndarray:
-    """base_local_planner::prunePlan: drop poses from the front until one is closer than 1 m."""
-    sq = (x - plan[:, 0]) * (x - plan[:, 0]) + (y - plan[:, 1]) * (y - plan[:, 1])
-    near = np.flatnonzero(sq < 1.0)
-    return plan[int(near[0]) :] if len(near) else plan[:0]
-
-
 def velocity_samples(lo: float, hi: float, n: int) -> list[float]:
     """base_local_planner::VelocityIterator(lo, hi, n): a running sum in double from lo, an
     extra 0.0 where the sum crosses zero, and hi itself last; one value when lo == hi."""
@@ -408,61 +387,6 @@ def footprint_scale(p: DwaParams, vel: np.ndarray) -> np.ndarray:
     ratio = (vmag - p.scaling_speed) / (p.max_vel_trans - p.scaling_speed)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(vmag > p.scaling_speed, p.max_scaling_factor * ratio + 1.0, 1.0)
-
-
-def outline_max(
-    grid: Grid,
-    costs: np.ndarray,
-    fx: np.ndarray,
-    fy: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
-    th: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """CostmapModel::footprintCost for P poses, each with its own polygon (P × V vertices `fx`,
-    `fy` in the robot frame): (max cost over the outline cells, valid).
-
-    A pose is invalid when its centre or a vertex is off the map, or an outline cell is 254/255.
-    Edges v_i → v_i+1 and v_last → v_0 are walked with base_local_planner's integer Bresenham,
-    in closed form: the k-th cell of an edge is k steps along its major axis and
-    floor((major//2 + k·minor) / major) steps along its minor axis. Edges are sorted by length,
-    so that step k only touches the edges that have a k-th cell.
-    """
-    count, nv = fx.shape
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-    wx = x[:, None] + (fx * c - fy * s)
-    wy = y[:, None] + (fx * s + fy * c)
-    mx, my, on_map = grid.world_to_map_many(wx, wy)
-    valid = on_map.all(axis=1) & grid.world_to_map_many(x, y)[2]
-    rows = np.flatnonzero(valid)
-    x0, y0 = mx[rows], my[rows]
-    x1, y1 = np.roll(x0, -1, axis=1).ravel(), np.roll(y0, -1, axis=1).ravel()
-    x0, y0 = x0.ravel(), y0.ravel()
-    dx, dy = np.abs(x1 - x0), np.abs(y1 - y0)
-    width = grid.size_x
-    # steps in flat cell index along the major and the minor axis (a row is `width` cells)
-    sx, sy = np.where(x1 >= x0, 1, -1), np.where(y1 >= y0, width, -width)
-    x_major = dx >= dy
-    major = np.maximum(dx, dy)
-    order = np.argsort(-major, kind="stable")  # longest edges first
-    major, minor = major[order], np.minimum(dx, dy)[order]
-    along, across = np.where(x_major, sx, sy)[order], np.where(x_major, sy, sx)[order]
-    first = (y0 * width + x0)[order]
-    half, divisor = major // 2, np.maximum(major, 1)
-    flat = costs.ravel()
-    line_max = flat[first].astype(np.int64)
-    # edges with at least k + 1 cells, for every k
-    live = np.searchsorted(-major, -np.arange(int(major.max(initial=0)) + 1), "right")
-    for k in range(1, len(live)):
-        n = live[k]
-        index = first[:n] + k * along[:n] + (half[:n] + k * minor[:n]) // divisor[:n] * across[:n]
-        np.maximum(line_max[:n], flat[index], out=line_max[:n])
-    per_edge = np.empty_like(line_max)
-    per_edge[order] = line_max
-    worst = np.zeros(count, dtype=np.int64)
-    worst[rows] = per_edge.reshape(-1, nv).max(axis=1)
-    valid &= worst < LETHAL  # a 254 or 255 cell on the outline
-    return worst.astype(F64), valid
 
 
 def obstacle_raw(case: PlanCase, p: DwaParams, r: Rollouts) -> np.ndarray:

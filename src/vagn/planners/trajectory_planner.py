@@ -20,12 +20,12 @@ from typing import Any
 import numpy as np
 
 from vagn.errors import VagnError
-from vagn.ingest.plan import clip_windows
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import footprint_cells, oriented_footprint
+from vagn.planners.goal_functions import prune_plan, transform_global_plan
 from vagn.planners.mapgrid import path_and_goal_grids
 from vagn.planners.result import PlanResult, ScoredSample
-from vagn.planners.rollout import outline_costs
+from vagn.planners.rollout import outline_max
 
 F32 = np.float32
 
@@ -206,14 +206,8 @@ class TrajectoryPlannerModel:
     def _plan(self) -> np.ndarray:
         """transformGlobalPlan, then prunePlan (when prune_plan): the plan findBestPath gets."""
         c = self.case
-        radius = max(c.grid.size_x * c.grid.resolution, c.grid.size_y * c.grid.resolution) / 2.0
-        first, last = clip_windows(c.plan[:, :2], np.array([c.pose[:2]]), radius)
-        plan = c.plan[first[0] : last[0] + 1]
-        if self.p.prune_plan and len(plan):
-            d2 = (c.pose[0] - plan[:, 0]) ** 2 + (c.pose[1] - plan[:, 1]) ** 2
-            near = np.flatnonzero(d2 < 1.0)
-            plan = plan[near[0] :] if len(near) else plan[:0]
-        return plan
+        plan = transform_global_plan(c.plan, c.pose[0], c.pose[1], c.grid)
+        return prune_plan(plan, c.pose[0], c.pose[1]) if self.p.prune_plan else plan
 
     # -- sampling -----------------------------------------------------------------------------
     def _window(
@@ -311,7 +305,9 @@ class TrajectoryPlannerModel:
         live = np.arange(n_max)[None, :] < steps[:, None]
         px, py, pth = xs[live], ys[live], ths[live]
         mx, my, on_map = c.grid.world_to_map_many(px, py)
-        fc, fc_ok = outline_costs(c.grid, c.costs, c.footprint, px, py, pth)
+        fx = np.broadcast_to(c.footprint[:, 0], (len(px), len(c.footprint)))
+        fy = np.broadcast_to(c.footprint[:, 1], (len(px), len(c.footprint)))
+        fc, fc_ok = outline_max(c.grid, c.costs, fx, fy, px, py, pth)
         centre = np.where(
             on_map, c.costs[np.where(on_map, my, 0), np.where(on_map, mx, 0)], 0
         ).astype(np.float64)

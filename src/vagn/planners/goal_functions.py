@@ -1,0 +1,23 @@
+"""base_local_planner's goal_functions: the global plan cut to the local costmap, and pruned."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vagn.ingest.plan import clip_windows
+from vagn.planners.costmap import Grid
+
+
+def transform_global_plan(plan: np.ndarray, x: float, y: float, grid: Grid) -> np.ndarray:
+    """transformGlobalPlan (plan already in the costmap frame): from the first pose within R of
+    the robot up to and including the first one beyond R, R = half the costmap's larger side."""
+    radius = max(grid.size_x * grid.resolution / 2.0, grid.size_y * grid.resolution / 2.0)
+    first, last = clip_windows(plan[:, :2], np.array([[x, y]]), radius)
+    return plan[first[0] : last[0] + 1]
+
+
+def prune_plan(plan: np.ndarray, x: float, y: float) -> np.ndarray:
+    """prunePlan: drop poses from the front until one is closer than 1 m (all, if none is)."""
+    sq = (x - plan[:, 0]) * (x - plan[:, 0]) + (y - plan[:, 1]) * (y - plan[:, 1])
+    near = np.flatnonzero(sq < 1.0)
+    return plan[int(near[0]) :] if len(near) else plan[:0]
