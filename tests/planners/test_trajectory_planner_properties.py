@@ -171,3 +171,30 @@ def test_unknown_and_clamped_parameters() -> None:
         np.array([[0.0, 1.0]])
     )
     _ = _Samples  # the sample container is exercised through the model above
+
+
+def goal_case(vel: tuple[float, float], goal_yaw: float) -> PlanCase:
+    data = straight_case(BARN, vel=vel)
+    data["plan"] = [[0.02 * i, 0.0, goal_yaw] for i in range(8)]  # ends 0.14 m ahead
+    data["params"] = {**BARN, "xy_goal_tolerance": 0.25, "yaw_goal_tolerance": 0.157}
+    return PlanCase.from_dict(data)
+
+
+def test_at_the_goal_with_its_yaw_the_command_is_zero() -> None:
+    result = TrajectoryPlannerModel(goal_case((0.0, 0.0), 0.1)).plan()
+    assert result.ok and result.cmd == (0.0, 0.0, 0.0)
+
+
+def test_at_the_goal_still_moving_it_brakes_with_the_acceleration_limits() -> None:
+    result = TrajectoryPlannerModel(goal_case((0.8, 0.3), 1.0)).plan()
+    # 0.8 − 10·0.05 and 0.3 − 20·0.05 < 0 → 0
+    assert result.ok and result.cmd[0] == pytest.approx(0.3) and result.cmd[2] == 0.0
+
+
+def test_at_the_goal_stopped_it_rotates_toward_the_goal_yaw() -> None:
+    left = TrajectoryPlannerModel(goal_case((0.0, 0.0), 1.0)).plan()
+    # min(W=1.0, max(m, 1.0)) = 1.0; the acceleration window |0| ± 20·0.05 = 1.0; sqrt(2·20·1) > 1
+    assert left.ok and left.cmd[:2] == (0.0, 0.0) and left.cmd[2] == pytest.approx(1.0)
+    small = TrajectoryPlannerModel(goal_case((0.0, 0.0), -0.2)).plan()
+    # a small error: at least min_in_place_vel_theta, toward the goal
+    assert small.cmd[2] == pytest.approx(-0.314)

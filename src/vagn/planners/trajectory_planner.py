@@ -363,15 +363,64 @@ class TrajectoryPlannerModel:
         return path_and_goal_grids(c.grid, c.costs, self._plan()[:, :2], within)
 
     def plan(self, grids: tuple[np.ndarray, np.ndarray] | None = None) -> PlanResult:
-        p, c = self.p, self.case
+        """computeVelocityCommands: goal handling within xy_goal_tolerance, else findBestPath."""
         plan = self._plan()
         if len(plan) == 0:
             return PlanResult(False, (0.0, 0.0, 0.0), -1.0, -1, [])
+        if grids is None:
+            grids = self.grids()
+        c = self.case
+        goal = plan[-1]
+        if math.hypot(goal[0] - c.pose[0], goal[1] - c.pose[1]) <= self.p.xy_goal_tolerance:
+            return self._at_goal(goal, grids, plan)
+        return self._find_best_path(grids, plan)
+
+    def _at_goal(
+        self, goal: np.ndarray, grids: tuple[np.ndarray, np.ndarray], plan: np.ndarray
+    ) -> PlanResult:
+        """Goal handling (spec §8), from a fresh state (not yet rotating to the goal): stop, or
+        once stopped rotate toward the goal's yaw; each command only if its rollout is valid."""
+        p, c = self.p, self.case
+        yaw_error = _shortest_angle(c.pose[2], float(goal[2]))
+        if abs(yaw_error) <= p.yaw_goal_tolerance:
+            return PlanResult(True, (0.0, 0.0, 0.0), 0.0, -1, [])
+        vx, vy, vth = c.vel
+        sp = p.sim_period
+        stopped = abs(vth) <= 0.01 and abs(vx) <= 0.01 and abs(vy) <= 0.01
+        if not stopped:
+            cmd = (
+                _sign(vx) * max(0.0, abs(vx) - p.acc_lim_x * sp),
+                _sign(vy) * max(0.0, abs(vy) - p.acc_lim_y * sp),
+                _sign(vth) * max(0.0, abs(vth) - p.acc_lim_theta * sp),
+            )
+        else:
+            w_max, m = p.max_rotational_vel, p.min_in_place_vel_theta
+
+            def clamp(w: float) -> float:
+                return min(w_max, max(m, w)) if w > 0.0 else max(-w_max, min(-m, w))
+
+            w = clamp(yaw_error)
+            w = _sign(w) * min(
+                max(abs(w), abs(vth) - p.acc_lim_theta * sp), abs(vth) + p.acc_lim_theta * sp
+            )
+            w = _sign(w) * min(math.sqrt(2.0 * p.acc_lim_theta * abs(yaw_error)), abs(w))
+            cmd = (0.0, 0.0, clamp(w))
+        sample = _Samples(
+            np.array([cmd[0]]), np.array([cmd[1]]), np.array([cmd[2]]), np.array([cmd[2]])
+        )
+        cost, _, _ = self._score(sample, c.pose, c.vel, grids, plan)
+        listed = [ScoredSample(cmd[0], cmd[1], cmd[2], float(cost[0]))]
+        if cost[0] < 0:
+            return PlanResult(False, (0.0, 0.0, 0.0), float(cost[0]), 0, listed)
+        return PlanResult(
+            True, (cmd[0], cmd[1], _ros_yaw_roundtrip(cmd[2])), float(cost[0]), 0, listed
+        )
+
+    def _find_best_path(self, grids: tuple[np.ndarray, np.ndarray], plan: np.ndarray) -> PlanResult:
+        p, c = self.p, self.case
         # findBestPath stores pose and twist as float32 (Eigen::Vector3f)
         x, y, th = (float(F32(v)) for v in c.pose)
         vel = (float(F32(c.vel[0])), float(F32(c.vel[1])), float(F32(c.vel[2])))
-        if grids is None:
-            grids = self.grids()
         vx_min, dvx, th_min, dth = self._window(x, y, vel[0], vel[2], plan[-1])
 
         listed: list[ScoredSample] = []
@@ -472,6 +521,18 @@ class TrajectoryPlannerModel:
             if ahead < heading_dist and vy[i] != 0.0:
                 best, best_cost, heading_dist = base + i, float(cost), ahead
         return best, best_cost
+
+
+def _sign(v: float) -> float:
+    """base_local_planner's sign(): +1 for 0."""
+    return -1.0 if v < 0.0 else 1.0
+
+
+def _shortest_angle(from_rad: float, to_rad: float) -> float:
+    """angles::shortest_angular_distance."""
+    d = math.fmod(to_rad - from_rad, 2.0 * math.pi)
+    d = math.fmod(d + 2.0 * math.pi, 2.0 * math.pi)
+    return d - 2.0 * math.pi if d > math.pi else d
 
 
 def _ramp(target: np.ndarray, current: np.ndarray, acc: float, dt: np.ndarray) -> np.ndarray:
