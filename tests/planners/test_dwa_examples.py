@@ -219,9 +219,25 @@ def test_parameters() -> None:
         DwaParams.from_params({"vx_samples": 2.5})
 
 
-def test_goal_within_tolerance_is_refused() -> None:
-    with pytest.raises(VagnError, match="xy_goal_tolerance"):
-        plan_dwa(PlanCase.from_dict(e4_case(plan=[[0.012, 0.012], [0.05, 0.012]])))
+def goal_case(vel: list[float], goal_yaw: float) -> PlanCase:
+    case = e4_case(plan=[[0.012, 0.012, goal_yaw], [0.05, 0.012, goal_yaw]])
+    case["vel"] = vel
+    case["params"] = {**case["params"], "yaw_goal_tolerance": 0.1}
+    return PlanCase.from_dict(case)
+
+
+def test_goal_within_tolerance_stops_then_rotates() -> None:
+    """LatchedStopRotateController: zero at the goal's yaw, braking while moving, then turning."""
+    p = DwaParams.from_params(goal_case([0.0, 0.0, 0.0], 0.0).params)
+    reached = plan_dwa(goal_case([0.0, 0.0, 0.0], 0.05))
+    assert reached.ok and reached.cmd == (0.0, 0.0, 0.0)
+    braking = plan_dwa(goal_case([0.3, 0.0, 0.0], 1.0))
+    want = max(0.0, float(np.float32(0.3)) - p.acc_lim_x * p.sim_period)
+    assert braking.ok and braking.cmd[0] == pytest.approx(want) and braking.cmd[2] == 0.0
+    turning = plan_dwa(goal_case([0.0, 0.0, 0.0], -1.0))
+    # |Δ| = 1 → clamp to [min_vel_theta, max_vel_theta], the window |0| + A·sp, sqrt(2·A·1)
+    w = min(p.max_vel_theta, max(p.min_vel_theta, min(1.0, p.acc_lim_theta * p.sim_period)))
+    assert turning.ok and turning.cmd[:2] == (0.0, 0.0) and turning.cmd[2] == pytest.approx(-w)
 
 
 def test_plan_beyond_the_costmap_gives_no_search() -> None:

@@ -198,7 +198,7 @@ def dwa_cases(draw: st.DrawFn) -> dict[str, Any]:
     )
     goal, (x, y, _) = case["plan"][-1], case["pose"]
     tolerance = case["params"].get("xy_goal_tolerance", 0.1)
-    if math.hypot(goal[0] - x, goal[1] - y) <= tolerance:  # stop-and-rotate is not modelled
+    if math.hypot(goal[0] - x, goal[1] - y) <= tolerance:  # the reference has no stop-and-rotate
         case["params"]["xy_goal_tolerance"] = 0.0
     return case
 

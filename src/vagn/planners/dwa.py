@@ -20,9 +20,8 @@ rounds them (the VelocityIterator itself sums in double, from float32 bounds). E
 (grid look-ups, footprint placement, cost sums) is float64 as in ROS. Angular velocities pass
 through a tf2 quaternion (setRPY → getYaw) on the way in and out, as they do in ROS.
 
-Scope: one call from a fresh planner (no oscillation flags set, no latched goal). The
-stop-and-rotate branch that runs once the goal is within xy_goal_tolerance is not modelled;
-such a case is refused with a VagnError.
+Scope: one call from a fresh planner (no oscillation flags set, no latched goal, not yet
+rotating to the goal). Within xy_goal_tolerance the LatchedStopRotateController decides.
 """
 
 from __future__ import annotations
@@ -36,7 +35,12 @@ import numpy as np
 from vagn.errors import VagnError
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import Grid
-from vagn.planners.goal_functions import prune_plan, transform_global_plan
+from vagn.planners.goal_functions import (
+    prune_plan,
+    shortest_angular_distance,
+    sign,
+    transform_global_plan,
+)
 from vagn.planners.mapgrid import path_and_goal_grids, plan_seed_cells, propagate
 from vagn.planners.result import PlanResult, ScoredSample
 from vagn.planners.rollout import outline_max
@@ -137,9 +141,9 @@ class DwaParams:
     acc_lim_trans: float = 0.1  #: unused by the planner
     prune_plan: bool = False
     xy_goal_tolerance: float = 0.1
-    yaw_goal_tolerance: float = 0.1  #: stop-and-rotate only (not modelled)
-    trans_stopped_vel: float = 0.1  #: stop-and-rotate only (not modelled)
-    theta_stopped_vel: float = 0.1  #: stop-and-rotate only (not modelled)
+    yaw_goal_tolerance: float = 0.1  #: stop-and-rotate only
+    trans_stopped_vel: float = 0.1  #: stop-and-rotate only
+    theta_stopped_vel: float = 0.1  #: stop-and-rotate only
     sim_time: float = 1.7
     sim_granularity: float = 0.025
     angular_sim_granularity: float = 0.1
@@ -571,6 +575,64 @@ def _none_valid(listed: list[ScoredSample]) -> PlanResult:
     return PlanResult(False, (0.0, 0.0, 0.0), NO_VALID_COST, -1, listed)
 
 
+def _check(
+    case: PlanCase,
+    p: DwaParams,
+    critics: CycleCritics,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    sample: tuple[float, float, float],
+) -> float:
+    """DWAPlanner::checkTrajectory: the cost of one sample's trajectory with every critic from a
+    fresh oscillation state. A sample the generator rejects leaves an empty trajectory, which
+    every critic scores 0."""
+    r = generate(p, pos, vel, np.array([sample], dtype=F32))
+    if len(r.steps) == 0:
+        return 0.0
+    total, _ = total_costs(critic_raws(case, p, critics, r), critics.scales)
+    return float(total[0])
+
+
+def _stop_rotate(
+    case: PlanCase,
+    p: DwaParams,
+    critics: CycleCritics,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    goal_yaw: float,
+) -> PlanResult:
+    """LatchedStopRotateController (spec §7), from a fresh state (not yet rotating): within the
+    yaw tolerance command 0; still moving, brake with the acceleration limits; stopped, turn
+    toward the goal's yaw. A command whose trajectory is invalid becomes 0 and the cycle fails."""
+    error = shortest_angular_distance(float(case.pose[2]), goal_yaw)
+    if abs(error) <= p.yaw_goal_tolerance:
+        return PlanResult(True, (0.0, 0.0, 0.0), 0.0, -1, [])
+    vx, vy, vth = (float(v) for v in vel)
+    sp = p.sim_period
+    moving = not (
+        abs(vth) <= p.theta_stopped_vel
+        and abs(vx) <= p.trans_stopped_vel
+        and abs(vy) <= p.trans_stopped_vel
+    )
+    if moving:
+        cmd = (
+            sign(vx) * max(0.0, abs(vx) - p.acc_lim_x * sp),
+            sign(vy) * max(0.0, abs(vy) - p.acc_lim_y * sp),
+            sign(vth) * max(0.0, abs(vth) - p.acc_lim_theta * sp),
+        )
+    else:
+        w = min(p.max_vel_theta, max(p.min_vel_theta, abs(error)))
+        w = min(max(abs(w), abs(vth) - p.acc_lim_theta * sp), abs(vth) + p.acc_lim_theta * sp)
+        w = min(math.sqrt(2.0 * p.acc_lim_theta * abs(error)), abs(w))
+        w = min(p.max_vel_theta, max(p.min_vel_theta, w))
+        cmd = (0.0, 0.0, -w if error < 0 else w)
+    cost = _check(case, p, critics, pos, vel, cmd)
+    listed = [ScoredSample(cmd[0], cmd[1], cmd[2], cost)]
+    if cost < 0:
+        return PlanResult(False, (0.0, 0.0, 0.0), cost, 0, listed)
+    return PlanResult(True, (cmd[0], cmd[1], yaw_roundtrip(cmd[2])), cost, 0, listed)
+
+
 def plan_dwa(case: PlanCase) -> PlanResult:
     """What DWAPlannerROS::computeVelocityCommands commands for this case (one cycle, fresh
     planner), with every generated trajectory and its critics in ROS's evaluation order."""
@@ -583,19 +645,15 @@ def plan_dwa(case: PlanCase) -> PlanResult:
         plan = prune_plan(plan, px, py)
     if len(plan) == 0:
         return _none_valid([])
-    goal = case.plan[-1]
-    if math.hypot(goal[0] - px, goal[1] - py) <= p.xy_goal_tolerance:
-        raise VagnError(
-            "plan: the goal is within xy_goal_tolerance of the pose; dwa_local_planner's "
-            "stop-and-rotate branch is not modelled"
-        )
-
     # the Eigen::Vector3f pose, odometry twist and local goal that findBestPath builds
     pos = np.array([px, py, yaw_roundtrip(pth)], dtype=F32)
     vel = np.array([case.vel[0], case.vel[1], yaw_roundtrip(case.vel[2])], dtype=F32)
     local_goal = np.array([plan[-1, 0], plan[-1, 1], yaw_roundtrip(plan[-1, 2])], dtype=F32)
 
-    critics = prepare_critics(case, p, plan, pos)
+    critics = prepare_critics(case, p, plan, pos)  # updatePlanAndLocalCosts runs first
+    goal = case.plan[-1]
+    if math.hypot(goal[0] - px, goal[1] - py) <= p.xy_goal_tolerance:
+        return _stop_rotate(case, p, critics, pos, vel, float(goal[2]))
     r = generate(p, pos, vel, window_samples(p, pos, vel, local_goal))
     if len(r.steps) == 0:
         return _none_valid([])

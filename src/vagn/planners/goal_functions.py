@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vagn.ingest.plan import clip_windows
@@ -21,3 +23,14 @@ def prune_plan(plan: np.ndarray, x: float, y: float) -> np.ndarray:
     sq = (x - plan[:, 0]) * (x - plan[:, 0]) + (y - plan[:, 1]) * (y - plan[:, 1])
     near = np.flatnonzero(sq < 1.0)
     return plan[int(near[0]) :] if len(near) else plan[:0]
+
+
+def sign(v: float) -> float:
+    """base_local_planner's sign(): +1 for 0."""
+    return -1.0 if v < 0.0 else 1.0
+
+
+def shortest_angular_distance(from_rad: float, to_rad: float) -> float:
+    """angles::shortest_angular_distance: to − from, wrapped into (−π, π]."""
+    d = math.fmod(math.fmod(to_rad - from_rad, 2.0 * math.pi) + 2.0 * math.pi, 2.0 * math.pi)
+    return d - 2.0 * math.pi if d > math.pi else d

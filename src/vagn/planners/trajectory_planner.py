@@ -22,7 +22,12 @@ import numpy as np
 from vagn.errors import VagnError
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import footprint_cells, oriented_footprint
-from vagn.planners.goal_functions import prune_plan, transform_global_plan
+from vagn.planners.goal_functions import (
+    prune_plan,
+    shortest_angular_distance,
+    sign,
+    transform_global_plan,
+)
 from vagn.planners.mapgrid import path_and_goal_grids
 from vagn.planners.result import PlanResult, ScoredSample
 from vagn.planners.rollout import outline_max
@@ -381,7 +386,7 @@ class TrajectoryPlannerModel:
         """Goal handling (spec §8), from a fresh state (not yet rotating to the goal): stop, or
         once stopped rotate toward the goal's yaw; each command only if its rollout is valid."""
         p, c = self.p, self.case
-        yaw_error = _shortest_angle(c.pose[2], float(goal[2]))
+        yaw_error = shortest_angular_distance(c.pose[2], float(goal[2]))
         if abs(yaw_error) <= p.yaw_goal_tolerance:
             return PlanResult(True, (0.0, 0.0, 0.0), 0.0, -1, [])
         vx, vy, vth = c.vel
@@ -389,9 +394,9 @@ class TrajectoryPlannerModel:
         stopped = abs(vth) <= 0.01 and abs(vx) <= 0.01 and abs(vy) <= 0.01
         if not stopped:
             cmd = (
-                _sign(vx) * max(0.0, abs(vx) - p.acc_lim_x * sp),
-                _sign(vy) * max(0.0, abs(vy) - p.acc_lim_y * sp),
-                _sign(vth) * max(0.0, abs(vth) - p.acc_lim_theta * sp),
+                sign(vx) * max(0.0, abs(vx) - p.acc_lim_x * sp),
+                sign(vy) * max(0.0, abs(vy) - p.acc_lim_y * sp),
+                sign(vth) * max(0.0, abs(vth) - p.acc_lim_theta * sp),
             )
         else:
             w_max, m = p.max_rotational_vel, p.min_in_place_vel_theta
@@ -400,10 +405,10 @@ class TrajectoryPlannerModel:
                 return min(w_max, max(m, w)) if w > 0.0 else max(-w_max, min(-m, w))
 
             w = clamp(yaw_error)
-            w = _sign(w) * min(
+            w = sign(w) * min(
                 max(abs(w), abs(vth) - p.acc_lim_theta * sp), abs(vth) + p.acc_lim_theta * sp
             )
-            w = _sign(w) * min(math.sqrt(2.0 * p.acc_lim_theta * abs(yaw_error)), abs(w))
+            w = sign(w) * min(math.sqrt(2.0 * p.acc_lim_theta * abs(yaw_error)), abs(w))
             cmd = (0.0, 0.0, clamp(w))
         sample = _Samples(
             np.array([cmd[0]]), np.array([cmd[1]]), np.array([cmd[2]]), np.array([cmd[2]])
@@ -521,18 +526,6 @@ class TrajectoryPlannerModel:
             if ahead < heading_dist and vy[i] != 0.0:
                 best, best_cost, heading_dist = base + i, float(cost), ahead
         return best, best_cost
-
-
-def _sign(v: float) -> float:
-    """base_local_planner's sign(): +1 for 0."""
-    return -1.0 if v < 0.0 else 1.0
-
-
-def _shortest_angle(from_rad: float, to_rad: float) -> float:
-    """angles::shortest_angular_distance."""
-    d = math.fmod(to_rad - from_rad, 2.0 * math.pi)
-    d = math.fmod(d + 2.0 * math.pi, 2.0 * math.pi)
-    return d - 2.0 * math.pi if d > math.pi else d
 
 
 def _ramp(target: np.ndarray, current: np.ndarray, acc: float, dt: np.ndarray) -> np.ndarray:
