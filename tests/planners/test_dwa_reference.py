@@ -220,8 +220,9 @@ def assert_same(fast: PlanResult, ref: PlanResult) -> None:
     assert fast.best_cost == pytest.approx(ref.best_cost, rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.slow
 @settings(
-    max_examples=500,
+    max_examples=1000,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
