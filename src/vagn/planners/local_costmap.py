@@ -26,7 +26,8 @@ class ObstacleWindow:
 
     grid: Grid
     lethal: np.ndarray  #: bool [my, mx]
-    distance_cells: np.ndarray  #: float32 [my, mx]: centre-to-centre distance to the nearest lethal cell (inf: none)
+    #: float32 [my, mx]: centre-to-centre distance to the nearest lethal cell (inf: none)
+    distance_cells: np.ndarray
 
 
 class RollingObstacleLayer:
@@ -136,7 +137,9 @@ class RollingObstacleLayer:
         mx, my, ok = grid.world_to_map_many(near[:, 0], near[:, 1])
         self.cells[my[ok], mx[ok]] = True
 
-    def _clear_footprint(self, grid: Grid, pose: tuple[float, float, float], footprint: np.ndarray) -> None:
+    def _clear_footprint(
+        self, grid: Grid, pose: tuple[float, float, float], footprint: np.ndarray
+    ) -> None:
         """Costmap2D::setConvexPolygonCost(footprint, FREE): outline plus full column fill."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         verts = []

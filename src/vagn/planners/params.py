@@ -38,7 +38,9 @@ class Parameter:
                 f"range [{lo}, {hi}] (the robot clamps values beyond it)"
             )
         if not (self.lower <= self.start <= self.upper):
-            raise VagnError(f"parameter {self.name}: start {self.start} is outside [{self.lower}, {self.upper}]")
+            raise VagnError(
+                f"parameter {self.name}: start {self.start} is outside [{self.lower}, {self.upper}]"
+            )
 
 
 @dataclass(frozen=True)
@@ -73,16 +75,22 @@ class ParameterSpace:
             out[p.name] = int(round(float(v))) if p.integer else float(v)
         return out
 
-    def with_bounds(self, bounds: dict[str, tuple[float, float]], start: dict[str, float] | None = None) -> ParameterSpace:
+    def with_bounds(
+        self, bounds: dict[str, tuple[float, float]], start: dict[str, float] | None = None
+    ) -> ParameterSpace:
         """A copy with some boxes (and starts) changed; unknown names are errors."""
         known = set(self.names)
         for name in list(bounds) + list(start or {}):
             if name not in known:
-                raise VagnError(f"unknown {self.planner} parameter '{name}' (tunable: {', '.join(self.names)})")
+                raise VagnError(
+                    f"unknown {self.planner} parameter '{name}' (tunable: {', '.join(self.names)})"
+                )
         params = []
         for p in self.parameters:
             lo, hi = bounds.get(p.name, (p.lower, p.upper))
-            q = replace(p, lower=float(lo), upper=float(hi), start=float((start or {}).get(p.name, p.start)))
+            q = replace(
+                p, lower=float(lo), upper=float(hi), start=float((start or {}).get(p.name, p.start))
+            )
             q.validate()
             params.append(q)
         return replace(self, parameters=tuple(params))
@@ -91,7 +99,11 @@ class ParameterSpace:
         """The values that go to the planner's namespace, with the couplings ROS needs:
         TrajectoryPlanner's min_vel_theta mirrors max_vel_theta; dwa_local_planner's
         max_vel_trans is raised to max_vel_x (its samples above max_vel_trans are dropped)."""
-        out = {p.name: values[p.name] for p in self.parameters if p.location == PLANNER and p.name in values}
+        out = {
+            p.name: values[p.name]
+            for p in self.parameters
+            if p.location == PLANNER and p.name in values
+        }
         if self.planner == "trajectory_planner" and "max_vel_theta" in out:
             out["min_vel_theta"] = -float(out["max_vel_theta"])
         if self.planner == "dwa_local_planner" and "max_vel_x" in out:
@@ -99,11 +111,23 @@ class ParameterSpace:
         return out
 
     def inflation_params(self, values: dict[str, float | int]) -> dict[str, float | int]:
-        return {p.name: values[p.name] for p in self.parameters if p.location == INFLATION and p.name in values}
+        return {
+            p.name: values[p.name]
+            for p in self.parameters
+            if p.location == INFLATION and p.name in values
+        }
 
 
-def _p(name: str, default: float, lo: float, hi: float, start: float, integer: bool = False,
-       location: str = PLANNER, ros_range: tuple[float, float] = (0.0, 20.0)) -> Parameter:
+def _p(
+    name: str,
+    default: float,
+    lo: float,
+    hi: float,
+    start: float,
+    integer: bool = False,
+    location: str = PLANNER,
+    ros_range: tuple[float, float] = (0.0, 20.0),
+) -> Parameter:
     p = Parameter(name, default, lo, hi, start, integer, location, ros_range)
     p.validate()
     return p
