@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import Any
 
 import numpy as np
 
@@ -98,6 +99,7 @@ def reference_plan(case: PlanCase) -> tuple[bool, tuple[float, float, float], fl
     # transformGlobalPlan and prunePlan
     r = max(g.size_x * res, g.size_y * res) / 2
     pts = [(float(a), float(b)) for a, b in case.plan[:, :2]]
+    yaws = {i: float(t) for i, t in enumerate(case.plan[:, 2])}
     i = 0
     sq = 0.0
     while i < len(pts):
@@ -106,13 +108,16 @@ def reference_plan(case: PlanCase) -> tuple[bool, tuple[float, float, float], fl
             break
         i += 1
     plan = []
+    plan_yaw = []
     while i < len(pts) and sq <= r * r:
         plan.append(pts[i])
+        plan_yaw.append(yaws[i])
         sq = (case.pose[0] - pts[i][0]) ** 2 + (case.pose[1] - pts[i][1]) ** 2
         i += 1
     if p.prune_plan:
         while plan and (case.pose[0] - plan[0][0]) ** 2 + (case.pose[1] - plan[0][1]) ** 2 >= 1:
             plan.pop(0)
+            plan_yaw.pop(0)
     if not plan:
         return False, (0.0, 0.0, 0.0), -1.0
     x, y, th = (f32(v) for v in case.pose)
@@ -123,7 +128,53 @@ def reference_plan(case: PlanCase) -> tuple[bool, tuple[float, float, float], fl
     goal = fifo_grid(case, seeds[-1:], set())
     n_cells = g.size_x * g.size_y
 
-    def rollout(sx: float, sy: float, sth: float) -> tuple[float, tuple[float, float, float]]:
+    def rollout_from(start: tuple[float, float, float], vel0: tuple[float, float, float]) -> Any:
+        def run(sx: float, sy: float, sth: float) -> float:
+            return rollout(sx, sy, sth, start, vel0)[0]
+
+        return run
+
+    def at_goal(
+        p: TpParams, goal_yaw: float, check: Any
+    ) -> tuple[bool, tuple[float, float, float], float]:
+        err = math.fmod(math.fmod(goal_yaw - case.pose[2], 2 * math.pi) + 2 * math.pi, 2 * math.pi)
+        err = err - 2 * math.pi if err > math.pi else err  # angles::shortest_angular_distance
+        if abs(err) <= p.yaw_goal_tolerance:
+            return True, (0.0, 0.0, 0.0), 0.0
+        v0, w0 = case.vel[0], case.vel[2]
+        sp = p.sim_period
+
+        def sgn(v: float) -> float:
+            return -1.0 if v < 0 else 1.0
+
+        if not (abs(w0) <= 0.01 and abs(v0) <= 0.01 and abs(case.vel[1]) <= 0.01):
+            cmd = (
+                sgn(v0) * max(0.0, abs(v0) - p.acc_lim_x * sp),
+                0.0,
+                sgn(w0) * max(0.0, abs(w0) - p.acc_lim_theta * sp),
+            )
+        else:
+
+            def clamp(w: float) -> float:
+                m, big = p.min_in_place_vel_theta, p.max_rotational_vel
+                return min(big, max(m, w)) if w > 0 else max(-big, min(-m, w))
+
+            w = clamp(err)
+            w = sgn(w) * min(
+                max(abs(w), abs(w0) - p.acc_lim_theta * sp), abs(w0) + p.acc_lim_theta * sp
+            )
+            w = sgn(w) * min(math.sqrt(2 * p.acc_lim_theta * abs(err)), abs(w))
+            cmd = (0.0, 0.0, clamp(w))
+        cost = check(*cmd)
+        return (True, cmd, cost) if cost >= 0 else (False, (0.0, 0.0, 0.0), cost)
+
+    def rollout(
+        sx: float,
+        sy: float,
+        sth: float,
+        start: tuple[float, float, float] | None = None,
+        vel0: tuple[float, float, float] | None = None,
+    ) -> tuple[float, tuple[float, float, float]]:
         n = int(
             max(
                 math.hypot(sx, sy) * p.sim_time / p.sim_granularity,
@@ -133,7 +184,8 @@ def reference_plan(case: PlanCase) -> tuple[bool, tuple[float, float, float], fl
         )
         n = max(n, 1)
         dt = p.sim_time / n
-        px, py, pth, cvx, cvy, cvth = x, y, th, vx, vy, vth
+        px, py, pth = start if start is not None else (x, y, th)
+        cvx, cvy, cvth = vel0 if vel0 is not None else (vx, vy, vth)
         occ = pd = gd = 0.0
         end = (px, py, pth)
         for _ in range(n):
@@ -165,6 +217,8 @@ def reference_plan(case: PlanCase) -> tuple[bool, tuple[float, float, float], fl
         return pb * pd + gb * gd + p.occdist_scale * occ, end
 
     gx, gy = plan[-1]
+    if math.hypot(gx - case.pose[0], gy - case.pose[1]) <= p.xy_goal_tolerance:
+        return at_goal(p, plan_yaw[-1], rollout_from(case.pose, case.vel))
     vmax = min(p.max_vel_x, math.hypot(gx - x, gy - y) / p.sim_time)
     tw = p.sim_period if p.dwa else p.sim_time
     vx_max = max(min(vmax, vx + p.acc_lim_x * tw), p.min_vel_x)
