@@ -14,7 +14,9 @@ JACKAL = [[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]]
 
 def random_tp_case(seed: int) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
-    kind = seed % 8  # 0 plain, 1 min samples, 2 at rest, 3 boxed in, 4 goal behind, 5..7 plain
+    kind = (
+        seed % 8
+    )  # 0 plain, 1 min samples, 2 at rest, 3 boxed in, 4 goal behind, 5 at the goal, 6..7 plain
     res = float(rng.choice([0.05, 0.1]))
     size = int(rng.integers(30, 56))
     origin = -size * res / 2 + float(rng.uniform(-0.2, 0.2))
@@ -36,12 +38,17 @@ def random_tp_case(seed: int) -> dict[str, Any]:
         for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
             disc(0.45 * math.cos(a), 0.45 * math.sin(a), 0.06)
     heading = float(rng.uniform(-0.6, 0.6)) + (math.pi if kind == 4 else 0.0)
-    length = float(rng.uniform(0.5, size * res / 2 + 0.5))
+    length = (
+        float(rng.uniform(0.5, size * res / 2 + 0.5))
+        if kind != 5
+        else float(rng.uniform(0.05, 0.2))
+    )
     pts, x, y = [], float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1))
     step = float(rng.uniform(0.03, 0.15))
     bend = float(rng.uniform(-0.1, 0.1))
+    goal_yaw = float(rng.uniform(-math.pi, math.pi))
     for _ in range(max(2, int(length / step))):
-        pts.append([x, y])
+        pts.append([x, y, goal_yaw] if kind == 5 else [x, y])
         x += step * math.cos(heading)
         y += step * math.sin(heading)
         heading += bend
@@ -69,6 +76,11 @@ def random_tp_case(seed: int) -> dict[str, Any]:
         "goal_distance_bias": float(rng.uniform(0, 1)),
         "controller_frequency": float(rng.choice([10.0, 20.0])),
     }
+    if kind == 5:
+        params["xy_goal_tolerance"] = 0.25
+        params["yaw_goal_tolerance"] = float(rng.uniform(0.05, 0.5))
+        if rng.random() < 0.5:
+            vx = vth = 0.0  # stopped: rotate toward the goal's yaw
     if kind == 1:
         params["vx_samples"] = int(rng.choice([1, 3]))
         params["vtheta_samples"] = int(rng.choice([1, 3]))

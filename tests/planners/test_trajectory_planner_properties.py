@@ -96,7 +96,11 @@ def test_the_chosen_trajectory_never_enters_lethal_or_inscribed_space(seed: int)
 def test_commands_respect_the_limits_and_the_acceleration_window(seed: int) -> None:
     data = random_tp_case(seed)
     case = PlanCase.from_dict(data)
-    result = TrajectoryPlannerModel(case).plan()
+    model = TrajectoryPlannerModel(case)
+    plan = model._plan()
+    if len(plan) and math.dist(plan[-1, :2], case.pose[:2]) <= model.p.xy_goal_tolerance:
+        return  # at the goal ROS brakes or rotates in place, outside the sampling window
+    result = model.plan()
     if not result.ok:
         assert result.cmd == (0.0, 0.0, 0.0)
         return
@@ -108,8 +112,9 @@ def test_commands_respect_the_limits_and_the_acceleration_window(seed: int) -> N
     v0, w0 = float(np.float32(case.vel[0])), float(np.float32(case.vel[2]))
     # above max_vel_x only when the odometry itself is so fast that the window's lower end is
     # (ROS does not reorder vx_min and vx_max)
-    assert p.min_vel_x - 1e-9 <= vx <= max(p.max_vel_x, p.min_vel_x, v0 - p.acc_lim_x * tw) + 1e-9
-    if vx != 0.0:
+    assert vx <= max(p.max_vel_x, p.min_vel_x, v0 - p.acc_lim_x * tw) + 1e-9
+    if vx != 0.0:  # (0 is the rotate-in-place phase)
+        assert vx >= p.min_vel_x - 1e-9
         assert vx <= max(v0 + p.acc_lim_x * tw, p.min_vel_x) + 1e-9
         assert (
             vx

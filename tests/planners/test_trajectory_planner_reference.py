@@ -17,7 +17,9 @@ def check(seed: int) -> tuple[bool, float]:
     fast = plan_trajectory_planner(case)
     ok, sample, cost = reference_plan(case)
     assert fast.ok == ok, seed
-    if ok:
+    if ok and fast.best_index < 0:  # at the goal with its yaw: stop
+        assert fast.cmd == sample == (0.0, 0.0, 0.0), seed
+    elif ok:
         chosen = fast.trajectories[fast.best_index]
         assert (chosen.vx, chosen.vy, chosen.vth) == sample, seed
         assert fast.best_cost == pytest.approx(cost, rel=1e-12, abs=1e-12), seed
@@ -36,3 +38,4 @@ def test_edge_kinds_are_covered() -> None:
     outcomes = {kind: [check(seed) for seed in range(kind, 160, 8)] for kind in range(8)}
     assert any(not ok or cost == 1.0 for ok, cost in outcomes[3])
     assert sum(ok for ok, _ in outcomes[0]) >= 10
+    assert sum(ok for ok, _ in outcomes[5]) >= 10  # at the goal: stop or rotate
