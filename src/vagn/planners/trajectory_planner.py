@@ -470,13 +470,7 @@ class TrajectoryPlannerModel:
                 continue
             if not (raw > dth or raw < -dth):
                 continue
-            ex, ey, eth = ends_r[i]
-            cell = c.grid.world_to_map(
-                ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth)
-            )
-            if cell is None:
-                continue
-            ahead = float(goal_grid[cell[1], cell[0]])
+            ahead = self._goal_dist_ahead(ends_r[i], goal_grid)
             if ahead < heading_dist and raw != 0.0:  # fresh state: neither side is stuck
                 best, best_cost, best_vy = base + i, float(cost), 0.0
                 heading_dist = ahead
@@ -494,6 +488,14 @@ class TrajectoryPlannerModel:
             True, (chosen.vx, chosen.vy, _ros_yaw_roundtrip(chosen.vth)), best_cost, best, listed
         )
 
+    def _goal_dist_ahead(self, end: np.ndarray, goal_grid: np.ndarray) -> float:
+        """The goal distance heading_lookahead ahead of a trajectory's last point (inf when that
+        point is off the map, which never passes the `< heading_dist` test)."""
+        ex, ey, eth = end
+        la = self.p.heading_lookahead
+        cell = self.case.grid.world_to_map(ex + la * math.cos(eth), ey + la * math.sin(eth))
+        return math.inf if cell is None else float(goal_grid[cell[1], cell[0]])
+
     def _strafe(
         self,
         listed: list[ScoredSample],
@@ -506,7 +508,7 @@ class TrajectoryPlannerModel:
         best_cost: float,
     ) -> tuple[int, float]:
         """Phase S (holonomic only): strafes at y_vels, toward open space."""
-        p, c = self.p, self.case
+        p = self.p
         vy = np.asarray(p.y_vels, dtype=np.float64)
         zeros = np.zeros(len(vy))
         strafe = _Samples(zeros, vy, zeros.copy(), zeros.copy())
@@ -516,13 +518,7 @@ class TrajectoryPlannerModel:
         for i, cost in enumerate(cost_s):
             if not (cost >= 0 and (cost <= best_cost or best_cost < 0)):
                 continue
-            ex, ey, eth = ends_s[i]
-            cell = c.grid.world_to_map(
-                ex + p.heading_lookahead * math.cos(eth), ey + p.heading_lookahead * math.sin(eth)
-            )
-            if cell is None:
-                continue
-            ahead = float(grids[1][cell[1], cell[0]])
+            ahead = self._goal_dist_ahead(ends_s[i], grids[1])
             if ahead < heading_dist and vy[i] != 0.0:
                 best, best_cost, heading_dist = base + i, float(cost), ahead
         return best, best_cost
