@@ -49,7 +49,7 @@ from vagn.planners.fast_replay import (  # noqa: E402
     replay_fast,
     replay_population_fast,
 )
-from vagn.planners.replay import ReplayStep, replay  # noqa: E402
+from vagn.planners.replay import ReplayStep, replay_model  # noqa: E402
 from vagn.planners.trajectory_planner import (  # noqa: E402
     TrajectoryPlannerModel,
     _ros_yaw_roundtrip,
@@ -135,10 +135,10 @@ def main() -> None:
 
         k = MODEL_STEPS[name]
         sub = steps[:k]
-        model = replay(sub, "trajectory_planner", params, RADIUS, CSF)  # also warms its grids
+        model = replay_model(sub, "trajectory_planner", params, RADIUS, CSF)  # also warms its grids
         same_model = int((model == fast[:k]).all(axis=1).sum())
         start = time.perf_counter()
-        replay(sub, "trajectory_planner", params, RADIUS, CSF)
+        replay_model(sub, "trajectory_planner", params, RADIUS, CSF)
         model_s = (time.perf_counter() - start) * N_STEPS / k
 
         r = REFERENCE_STEPS[name]

@@ -31,7 +31,7 @@ from vagn.planners.costmap import (
 )
 from vagn.planners.fast_replay import replay_counts, replay_fast, replay_population_fast
 from vagn.planners.local_costmap import ObstacleWindow
-from vagn.planners.replay import ReplayStep, replay
+from vagn.planners.replay import ReplayStep, replay_model
 
 JACKAL = [[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]]
 KINDS = (
@@ -208,7 +208,7 @@ def test_matches_model_on_small_windows(seed: int) -> None:
     fast = replay_population_fast(steps, [p for p, _ in sets], [r for _, r in sets], CSF)
     full, _ = replay_counts(steps, [p for p, _ in sets], [r for _, r in sets], CSF)
     for k, (params, radius) in enumerate(sets):
-        model = replay(steps, "trajectory_planner", params, radius, CSF)
+        model = replay_model(steps, "trajectory_planner", params, radius, CSF)
         _assert_same(fast[k], model, f"seed {seed} set {k} {params} r={radius}")
         _assert_same(full[k], model, f"seed {seed} set {k} (full)")
 
@@ -221,7 +221,9 @@ def test_matches_model_on_jackal_windows(seed: int) -> None:
     sets = [box_params(rng, minimal=(k == 0)) for k in range(8)]
     fast = replay_population_fast(steps, [p for p, _ in sets], [r for _, r in sets], CSF)
     for k, (params, radius) in enumerate(sets):
-        _assert_same(fast[k], replay(steps, "trajectory_planner", params, radius, CSF), f"{k}")
+        _assert_same(
+            fast[k], replay_model(steps, "trajectory_planner", params, radius, CSF), f"{k}"
+        )
 
 
 def test_replay_fast_single_and_duplicates() -> None:
@@ -229,7 +231,7 @@ def test_replay_fast_single_and_duplicates() -> None:
     steps = synthetic_steps(7, 12, size=50)
     params, radius = box_params(rng)
     one = replay_fast(steps, params, radius, CSF)
-    _assert_same(one, replay(steps, "trajectory_planner", params, radius, CSF), "single")
+    _assert_same(one, replay_model(steps, "trajectory_planner", params, radius, CSF), "single")
     pop = replay_population_fast(steps, [params, params], [radius, radius], CSF)
     _assert_same(pop[0], one, "duplicate member 0")
     _assert_same(pop[1], one, "duplicate member 1")
@@ -266,7 +268,7 @@ def test_degenerate_sample_counts() -> None:
         sets.append(({**params, "vx_samples": nvx, "vtheta_samples": nth}, radius))
     fast = replay_population_fast(steps, [p for p, _ in sets], [r for _, r in sets], CSF)
     for k, (params, radius) in enumerate(sets):
-        model = replay(steps, "trajectory_planner", params, radius, CSF)
+        model = replay_model(steps, "trajectory_planner", params, radius, CSF)
         _assert_same(fast[k], model, f"set {k} {params}")
 
 

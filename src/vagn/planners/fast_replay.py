@@ -1,7 +1,7 @@
 """Fast batched replay of the TrajectoryPlanner: every step × every population member at once.
 
 What it owns: `replay_fast` and `replay_population_fast` give, command for command and bit for
-bit, what `vagn.planners.replay.replay(steps, "trajectory_planner", ...)` gives (the
+bit, what `vagn.planners.replay.replay_model(steps, "trajectory_planner", ...)` gives (the
 `TrajectoryPlannerModel`: goal handling, or one fresh findBestPath cycle, per step), compiled
 with numba and run in parallel over (member, step) jobs. The model stays the definition: this
 module repeats its arithmetic operation for operation (float32 pose and odometry, samples as
@@ -1123,7 +1123,7 @@ def replay_fast(
     inflation_radius: float,
     cost_scaling_factor: float,
 ) -> np.ndarray:
-    """`replay(steps, "trajectory_planner", params, ...)`, exactly: N×3 commands."""
+    """`replay_model(steps, "trajectory_planner", params, ...)`, exactly: N×3 commands."""
     return replay_population_fast(steps, [params], [inflation_radius], cost_scaling_factor)[0]
 
 

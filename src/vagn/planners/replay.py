@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from vagn.config import Config
+from vagn.errors import VagnError
 from vagn.ingest.dataset import Demo
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import footprint_radii, inflation_cost, padded_footprint
@@ -152,6 +153,20 @@ def plan_step(
     return plan_dwa(case)
 
 
+def replay_model(
+    steps: Sequence[ReplayStep],
+    planner: str,
+    params: dict[str, Any],
+    inflation_radius: float,
+    cost_scaling_factor: float,
+) -> np.ndarray:
+    """The commands (N×3: vx, vy, vth) of the planner model on every step, one step at a time."""
+    out = np.zeros((len(steps), 3))
+    for i, step in enumerate(steps):
+        out[i] = plan_step(step, planner, params, inflation_radius, cost_scaling_factor).cmd
+    return out
+
+
 def replay(
     steps: Sequence[ReplayStep],
     planner: str,
@@ -159,11 +174,17 @@ def replay(
     inflation_radius: float,
     cost_scaling_factor: float,
 ) -> np.ndarray:
-    """The commands (N×3: vx, vy, vth) the planner gives on every step with one parameter set."""
-    out = np.zeros((len(steps), 3))
-    for i, step in enumerate(steps):
-        out[i] = plan_step(step, planner, params, inflation_radius, cost_scaling_factor).cmd
-    return out
+    """The commands (N×3) the planner gives on every step with one parameter set: the compiled
+    batched replay for the TrajectoryPlanner (equal to the model command for command), the
+    model otherwise or for the parameter features the batched replay does not handle."""
+    if planner == "trajectory_planner":
+        from vagn.planners.fast_replay import replay_fast
+
+        try:
+            return replay_fast(steps, params, inflation_radius, cost_scaling_factor)
+        except VagnError:
+            pass
+    return replay_model(steps, planner, params, inflation_radius, cost_scaling_factor)
 
 
 def replay_population(
@@ -174,9 +195,16 @@ def replay_population(
     cost_scaling_factor: float,
 ) -> np.ndarray:
     """Commands for a whole CMA-ES population at once: P×N×3."""
+    if planner == "trajectory_planner":
+        from vagn.planners.fast_replay import replay_population_fast
+
+        try:
+            return replay_population_fast(steps, population, inflation_radii, cost_scaling_factor)
+        except VagnError:
+            pass
     return np.stack(
         [
-            replay(steps, planner, params, radius, cost_scaling_factor)
+            replay_model(steps, planner, params, radius, cost_scaling_factor)
             for params, radius in zip(population, inflation_radii)
         ]
     )
