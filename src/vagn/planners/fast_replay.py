@@ -82,8 +82,11 @@ from numba import prange
 from numba.typed import List as TypedList
 
 from vagn.errors import VagnError
-from vagn.planners.case import PlanCase
-from vagn.planners.goal_functions import shortest_angular_distance
+from vagn.planners.goal_functions import (
+    prune_plan,
+    shortest_angular_distance,
+    transform_global_plan,
+)
 from vagn.planners.replay import ReplayStep
 from vagn.planners.trajectory_planner import TpParams, TrajectoryPlannerModel
 
@@ -949,18 +952,9 @@ def _static(step: ReplayStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     key = ("fast_static",)
     if key not in step._cache:
         g = step.window.grid
-        case = PlanCase(
-            planner="trajectory_planner",
-            grid=g,
-            costs=np.zeros((1, 1), dtype=np.uint8),  # the plan does not look at costs
-            footprint=step.footprint,
-            inscribed_radius=step.inscribed_radius,
-            circumscribed_radius=step.circumscribed_radius,
-            pose=step.pose,
-            vel=step.vel,
-            plan=step.plan,
-        )
-        plan = TrajectoryPlannerModel(case)._plan()
+        # TrajectoryPlannerModel._plan with prune_plan (the only setting handled here)
+        px, py = step.pose[0], step.pose[1]
+        plan = prune_plan(transform_global_plan(step.plan, px, py, g), px, py)
         x, y, th = (float(np.float32(v)) for v in step.pose)
         vel = [float(np.float32(v)) for v in step.vel]
         goal = math.hypot(plan[-1][0] - x, plan[-1][1] - y) if len(plan) else 0.0
