@@ -52,3 +52,45 @@ local_costmap:                     # move_base's local costmap (rolling window)
   cost_scaling_factor: 10.0        # inflation layer
   inflation_radius_m: 0.30         # used when inflation_radius is not tuned
   inflation_layer: inflater_layer  # the inflation plugin's name on the robot
+
+sim:                               # the built-in simulator (vagn simulate, vagn evaluate)
+  physics_rate_hz: 100.0
+  scan_rate_hz: 20.0               # one planning step and one teleop command per scan
+  camera_rate_hz: 20.0
+  odom_rate_hz: 50.0
+  goal_tolerance_m: 0.3
+  lidar:                           # the VLP-16 projected to 2-D
+    frame: front_laser
+    mount_xyz_m: [0.12, 0.0, 0.3]
+    angle_min_rad: -3.14159265
+    angle_increment_rad: 0.00872665
+    num_beams: 720
+    range_min_m: 0.1
+    range_max_m: 30.0
+    noise_std_m: 0.01
+  camera:                          # forward pinhole camera
+    frame: camera
+    mount_xyz_m: [0.2, 0.0, 0.45]
+    pitch_rad: 0.2                 # downward tilt
+    hfov_rad: 1.4                  # 80 degrees
+    image_size: [96, 120]          # H × W, as ingest stores it (the paper's camera: 256×320)
+    compressed: false              # true: /camera/image_raw/compressed (JPEG)
+    lighting_variation: 0.15       # per-run brightness gain 1 ± this
+    noise_std: 3.0                 # per-pixel noise (0-255)
+  global_planner:                  # navfn-like shortest path on the inflated static map
+    resolution_m: 0.05
+    inflation_radius_m: 1.5         # wide, so that plans run mid-corridor
+    cost_scaling_factor: 2.0
+    neutral_cost: 50.0
+    cost_factor: 0.8
+    publish_period_s: 2.0          # republished, not replanned
+    include_obstacles: false       # the static map holds the walls only: bins are for the lidar
+  demonstrator:                    # the human-like teleoperator (not a DWA)
+    speed_mps: {grass: 0.6, cement: 1.4}
+    clearance_m: {hostile: 0.40, nonhostile: 0.10}   # footprint to bin surface
+    wall_clearance_m: 0.35
+    accel_mps2: 0.8
+    speed_noise_mps: 0.03
+    speed_noise_tau_s: 1.5
+    turn_noise_radps: 0.05
+    turn_noise_tau_s: 0.5

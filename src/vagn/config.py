@@ -128,11 +128,109 @@ class LocalCostmapConfig:
 
 
 @dataclass(frozen=True)
+class LidarConfig:
+    """The 2-D scan: the Jackal's VLP-16 projected to a plane (360°, 0.5° steps)."""
+
+    frame: str = "front_laser"
+    mount_xyz_m: tuple[float, float, float] = (0.12, 0.0, 0.3)  #: in base_link
+    angle_min_rad: float = -3.14159265
+    angle_increment_rad: float = 0.00872665  #: 0.5 degrees
+    num_beams: int = 720
+    range_min_m: float = 0.1
+    range_max_m: float = 30.0
+    noise_std_m: float = 0.01  #: Gaussian range noise
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The forward pinhole camera (rendered at `image_size`, H × W)."""
+
+    frame: str = "camera"
+    mount_xyz_m: tuple[float, float, float] = (0.2, 0.0, 0.45)  #: in base_link
+    pitch_rad: float = 0.2  #: downward tilt
+    hfov_rad: float = 1.4  #: horizontal field of view (80°)
+    image_size: tuple[int, int] = (96, 120)
+    compressed: bool = False  #: publish /camera/image_raw/compressed (JPEG) instead of raw rgb8
+    lighting_variation: float = 0.15  #: per-run brightness gain drawn from 1 ± this
+    noise_std: float = 3.0  #: per-pixel Gaussian noise (0–255 scale)
+
+
+@dataclass(frozen=True)
+class GlobalPlannerConfig:
+    """move_base's global planner on the static map: navfn-like costs on an inflated grid."""
+
+    resolution_m: float = 0.05
+    inflation_radius_m: float = 1.5  #: wide, so that plans run mid-corridor
+    cost_scaling_factor: float = 2.0
+    neutral_cost: float = 50.0  #: navfn's COST_NEUTRAL
+    cost_factor: float = 0.8  #: navfn's COST_FACTOR
+    publish_period_s: float = 2.0  #: the plan is republished this often (no replanning)
+    #: whether the static map holds the bins; by default it holds the walls only (a map made
+    #: before the bins were set out), so the plan runs mid-corridor and the local planner alone
+    #: decides how to pass each bin, as in the paper's course
+    include_obstacles: bool = False
+
+
+@dataclass(frozen=True)
+class DemonstratorConfig:
+    """The human-like teleoperator: its own path, speed by terrain, clearance by bin class."""
+
+    speed_mps: dict[str, float] = field(default_factory=lambda: {"grass": 0.6, "cement": 1.4})
+    #: footprint to bin surface when passing a bin, by obstacle class
+    clearance_m: dict[str, float] = field(
+        default_factory=lambda: {"hostile": 0.40, "nonhostile": 0.10}
+    )
+    wall_clearance_m: float = 0.35  #: footprint to wall
+    accel_mps2: float = 0.8  #: how briskly the human changes speed
+    speed_noise_mps: float = 0.03  #: smooth (Ornstein–Uhlenbeck) speed noise, std
+    speed_noise_tau_s: float = 1.5
+    turn_noise_radps: float = 0.05  #: smooth turn-rate noise, std
+    turn_noise_tau_s: float = 0.5
+
+    def validate(self, where: str) -> None:
+        if any(v <= 0 for v in self.speed_mps.values()):
+            raise VagnError(f"{where}: sim.demonstrator.speed_mps values must be positive")
+        if any(v < 0 for v in self.clearance_m.values()):
+            raise VagnError(f"{where}: sim.demonstrator.clearance_m values must be ≥ 0")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The built-in simulator: rates, sensors, global planner and demonstrator."""
+
+    physics_rate_hz: float = 100.0
+    scan_rate_hz: float = 20.0  #: one planning step (and one teleop command) per scan
+    camera_rate_hz: float = 20.0
+    odom_rate_hz: float = 50.0
+    goal_tolerance_m: float = 0.3
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+
+    def validate(self, where: str) -> None:
+        ticks = self.physics_rate_hz / self.scan_rate_hz
+        if self.scan_rate_hz <= 0 or abs(ticks - round(ticks)) > 1e-9:
+            raise VagnError(f"{where}: sim.physics_rate_hz must be a multiple of sim.scan_rate_hz")
+        for name in ("camera_rate_hz", "odom_rate_hz"):
+            rate = getattr(self, name)
+            if rate <= 0 or rate > self.physics_rate_hz:
+                raise VagnError(f"{where}: sim.{name} must be in (0, physics_rate_hz]")
+        if self.lidar.num_beams < 1 or self.lidar.range_max_m <= self.lidar.range_min_m:
+            raise VagnError(f"{where}: sim.lidar needs beams and range_max_m > range_min_m")
+        h, w = self.camera.image_size
+        if h < 8 or w < 8:
+            raise VagnError(f"{where}: sim.camera.image_size must be at least 8×8")
+        self.demonstrator.validate(where)
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     topics: TopicsConfig = field(default_factory=TopicsConfig)
     ingest: IngestConfig = field(default_factory=IngestConfig)
     local_costmap: LocalCostmapConfig = field(default_factory=LocalCostmapConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
     source: str = "<defaults>"
 
     @classmethod
@@ -160,6 +258,7 @@ class Config:
         config = dataclasses.replace(config, source=where)
         config.robot.validate(where)
         config.ingest.validate(where)
+        config.sim.validate(where)
         return config
 
     def to_dict(self) -> dict[str, Any]:
@@ -169,13 +268,22 @@ class Config:
         return data
 
     def with_overrides(self, **sections: Any) -> Config:
-        """A copy with some fields of some sections replaced, e.g. `topics={"scan": "/x"}`."""
-        changes = {}
-        for name, values in sections.items():
-            current = getattr(self, name)
-            values = {k: v for k, v in values.items() if v is not None}
-            changes[name] = dataclasses.replace(current, **values)
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields of some sections replaced, e.g. `topics={"scan": "/x"}`;
+        nested sections take nested mappings (`sim={"camera": {"compressed": True}}`) and
+        `None` values leave a field as it is."""
+        return _replace_nested(self, sections)
+
+
+def _replace_nested(obj: Any, values: dict[str, Any]) -> Any:
+    changes = {}
+    for name, value in values.items():
+        if value is None:
+            continue
+        current = getattr(obj, name)
+        if dataclasses.is_dataclass(current) and isinstance(value, dict):
+            value = _replace_nested(current, value)
+        changes[name] = value
+    return dataclasses.replace(obj, **changes)
 
 
 def _plain(value: Any) -> Any:
@@ -217,6 +325,13 @@ def _coerce(hint: Any, value: Any, where: str, key: str) -> Any:
             return None
         inner = [a for a in args if a is not type(None)]
         return _coerce(inner[0], value, where, key)
+    if origin is dict:
+        if not isinstance(value, dict) or not value:
+            raise VagnError(f"{where}: '{key}' must be a non-empty mapping")
+        return {
+            _coerce(args[0], k, where, key): _coerce(args[1], v, where, f"{key}.{k}")
+            for k, v in value.items()
+        }
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise VagnError(f"{where}: '{key}' must be a list")
