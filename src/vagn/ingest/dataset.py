@@ -24,15 +24,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vagn.atomic import replace_path, temporary_sibling
 from vagn.errors import VagnError
 
 FORMAT_VERSION = 1
@@ -238,8 +237,7 @@ def write_demo(
     complete; until the final rename it is untouched.
     """
     check_output_dir(out, force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = temporary_sibling(out, directory=True)
     try:
         for name in ARRAYS:
             arr = arrays.get(name)
@@ -247,7 +245,7 @@ def write_demo(
                 continue
             np.save(tmp / f"{name}.npy", np.ascontiguousarray(arr, dtype=ARRAYS[name][0]))
         (tmp / MANIFEST).write_text(json.dumps(_jsonable(manifest), indent=2) + "\n")
-        _replace_dir(tmp, out)
+        replace_path(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -258,21 +256,6 @@ def check_output_dir(out: Path, force: bool) -> None:
         raise VagnError(f"{out}: exists and is not a directory")
     if out.is_dir() and any(out.iterdir()) and not force:
         raise VagnError(f"{out}: exists and is not empty (use --force to replace it)")
-
-
-def _replace_dir(new: Path, out: Path) -> None:
-    if not out.exists():
-        os.rename(new, out)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-    os.rmdir(old)
-    os.rename(out, old)
-    try:
-        os.rename(new, out)
-    except BaseException:
-        os.rename(old, out)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def _jsonable(value: Any) -> Any:
