@@ -312,6 +312,7 @@ class _Reader:
     def build(self, notes: list[str]) -> tuple[dict[str, np.ndarray | None], dict[str, Any]]:
         ing = self.config.ingest
         sorted_streams = {role: s.sorted() for role, s in self.streams.items()}
+        self._drop_mirrored_planner_cmd(sorted_streams, notes)
         for role in ("scan", "cmd", "odom"):
             if not sorted_streams[role][1]:
                 topic = self.choices[role].topic
@@ -429,6 +430,28 @@ class _Reader:
             "images": images,
         }
         return arrays, manifest
+
+    def _drop_mirrored_planner_cmd(
+        self, sorted_streams: dict[str, tuple[np.ndarray, list[Any]]], notes: list[str]
+    ) -> None:
+        """A `/cmd_vel` that only repeats the teleop commands is twist_mux's output, not
+        move_base's: taking it as `planner_cmd` would make replay look perfect."""
+        if "planner_cmd" not in sorted_streams:
+            return
+        pc_ns, pc = sorted_streams["planner_cmd"]
+        cmd_ns, cmd = sorted_streams["cmd"]
+        if len(pc) == 0 or len(pc) != len(cmd) or not np.array_equal(pc_ns, cmd_ns):
+            return
+        if not np.array_equal(np.asarray(pc, dtype=np.float64), np.asarray(cmd, dtype=np.float64)):
+            return
+        topic = self.choices["planner_cmd"].topic
+        notes.append(
+            f"{topic} repeats {self.choices['cmd'].topic} message for message (twist_mux's "
+            "output): not taken as move_base's command"
+        )
+        del sorted_streams["planner_cmd"]
+        del self.choices["planner_cmd"]
+        del self.streams["planner_cmd"]
 
     def _topics_used(self) -> dict[str, str]:
         """topic → message type, for every topic the demo was built from."""
