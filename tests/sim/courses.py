@@ -1,0 +1,66 @@
+"""Small generated courses for the simulator tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from vagn.config import Config
+from vagn.sim.bagwrite import Storage
+from vagn.sim.course import Course
+from vagn.sim.simulate import SimulationResult, simulate
+
+
+def straight_course_dict(length_m: float = 8.0, bins: bool = True) -> dict[str, Any]:
+    """A straight 3 m wide corridor: grass, then cement; one hostile bin on the grass and one
+    nonhostile bin on the cement, each a little off the centre line."""
+    half = length_m / 2
+    return {
+        "format_version": 1,
+        "name": "straight",
+        "bounds": [0.0, 0.0, length_m, 3.0],
+        "walls": [[[0.0, 0.0], [length_m, 0.0], [length_m, 3.0], [0.0, 3.0], [0.0, 0.0]]],
+        "terrain": {
+            "default": "grass",
+            "regions": [{"terrain": "cement",
+                         "polygon": [[half, 0.0], [length_m, 0.0], [length_m, 3.0], [half, 3.0]]}],
+        },
+        "obstacles": [
+            {"x": half - 1.5, "y": 1.65, "radius_m": 0.2, "class": "hostile"},
+            {"x": length_m - 1.8, "y": 1.35, "radius_m": 0.2, "class": "nonhostile"},
+        ] if bins else [],
+        "contexts": {
+            "names": ["GO", "CO", "GH", "CN"],
+            "open": {"grass": "GO", "cement": "CO"},
+            "regions": [
+                {"context": "GH", "polygon": [[half - 2.5, 0], [half - 0.5, 0], [half - 0.5, 3],
+                                              [half - 2.5, 3]]},
+                {"context": "CN", "polygon": [[length_m - 2.8, 0], [length_m - 0.8, 0],
+                                              [length_m - 0.8, 3], [length_m - 2.8, 3]]},
+            ],
+        },
+        "start": [0.8, 1.5, 0.0],
+        "goal": [length_m - 0.6, 1.5],
+    }
+
+
+def straight_course(**kw: Any) -> Course:
+    return Course.from_dict(straight_course_dict(**kw))
+
+
+def simulated_bag(
+    out: Path,
+    storage: Storage = "ros1",
+    *,
+    length_m: float = 8.0,
+    beams: int = 360,
+    image_size: tuple[int, int] = (48, 60),
+    seed: int = 0,
+) -> SimulationResult:
+    """A small, quick simulator bag (the straight course, fewer beams, small images)."""
+    config = Config().with_overrides(
+        sim={"lidar": {"num_beams": beams, "angle_increment_rad": 6.283185307 / beams},
+             "camera": {"image_size": image_size}}
+    )
+    return simulate(out, course=straight_course(length_m=length_m), config=config,
+                    storage=storage, seed=seed, segments=out.parent / f"{out.name}.segments.yaml")
