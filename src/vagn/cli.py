@@ -147,6 +147,68 @@ def plan_case(
         print(line)
 
 
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", "-o", help="the bag to write")],
+    course: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--course", help="course YAML (default: configs/courses/jackal_course.yaml)"),
+    ] = None,
+    fmt: Annotated[
+        str, typer.Option("--format", help="ros1 | ros2-sqlite3 | ros2-mcap | mcap")
+    ] = "ros1",
+    seed: Annotated[int, typer.Option("--seed", help="sensor noise, lighting, the human")] = 0,
+    config: ConfigOpt = None,
+    segments: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--segments", help="ground truth to write (default: segments.yaml beside)"),
+    ] = None,
+    plot: Annotated[
+        bool, typer.Option("--plot", help="also draw the run from above (PNG beside the bag)")
+    ] = False,
+    compressed: Annotated[
+        bool, typer.Option("--compressed", help="JPEG images on /camera/image_raw/compressed")
+    ] = False,
+    image_size: Annotated[
+        str | None, typer.Option("--image-size", help="camera resolution HxW, e.g. 256x320")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="replace existing outputs")] = False,
+) -> None:
+    """Drive the built-in course with the human-like demonstrator and write a real bag, plus the
+    ground-truth segments.yaml (and with --plot a picture of the run).
+
+    Example: vagn simulate --out runs/demo/demo.bag --seed 1 --plot
+    """
+    from vagn.sim.simulate import simulate as run_simulate
+
+    camera = {"compressed": True if compressed else None, "image_size": _parse_size(image_size)}
+    cfg = Config.from_yaml(config).with_overrides(sim={"camera": camera})
+    cfg.sim.validate(cfg.source)
+    plot_path = out.parent / f"{out.name.removesuffix(out.suffix) or out.name}.png" if plot else None
+    with Progress(
+        TextColumn("simulate"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("steps"),
+        console=err_console,
+        transient=True,
+        disable=not err_console.is_terminal,
+    ) as bar:
+        task = bar.add_task("simulate", total=None)
+        result = run_simulate(
+            out,
+            course=course,
+            config=cfg,
+            storage=fmt,
+            seed=seed,
+            segments=segments,
+            plot=plot_path,
+            force=force,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+    out_console.print(result.summary(), highlight=False)
+
+
 def main() -> None:
     """Entry point: click handles usage errors (exit 2) and --help; vagn's own bad-input errors
     print one line and exit 2."""

@@ -196,3 +196,10 @@ def point_cloud(ts: Typestore, stamp_ns: int, frame_id: str, xyz: np.ndarray) ->
         data=np.frombuffer(points.tobytes(), dtype=np.uint8),
         is_dense=True,
     )
+
+
+def pose_stamped(ts: Typestore, stamp_ns: int, frame_id: str, x: float, y: float,
+                 yaw: float) -> Any:
+    return ts.types["geometry_msgs/msg/PoseStamped"](
+        header=header(ts, stamp_ns, frame_id), pose=_pose(ts, x, y, yaw)
+    )
