@@ -1,7 +1,8 @@
 """Ingest throughput against a bare rosbags read loop over the same bag, in the same run.
 
-The bag is the scripted sample recording at 10 Hz for 205 s: 2,050 LaserScans (720 beams),
-2,050 rgb8 camera images (120×160), odometry and /tf at 50 Hz, teleop at 25 Hz. The bare loop
+The bag is the simulator's default demonstration with a 120×160 camera: ~820 LaserScans (720
+beams) and rgb8 images (resized to 96×120 by ingest) at 20 Hz,
+odometry and /tf at 50 Hz, the teleop command and its twist_mux copy at 20 Hz. The bare loop
 opens the bag with rosbags' AnyReader and deserializes every message; ingest does that and
 everything else (conversion, image resizing, synchronization, plan clipping, hashing, writing).
 
@@ -24,7 +25,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from vagn.config import Config
 from vagn.ingest import ingest
-from vagn.sim.sample import SampleSpec, write_sample_bag
+from vagn.sim.simulate import simulate
 
 
 def bare_read(bag: Path) -> int:
@@ -39,9 +40,11 @@ def bare_read(bag: Path) -> int:
 def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="vagn-bench-ingest-"))
     try:
-        bag = write_sample_bag(root / "bench.bag", "ros1", SampleSpec(duration_s=205.0))
-        messages = bare_read(bag)
         config = Config.from_yaml()
+        # a camera larger than the stored size, so that ingest resizes every image
+        camera = config.with_overrides(sim={"camera": {"image_size": (120, 160)}})
+        bag = simulate(root / "bench.bag", config=camera).bag
+        messages = bare_read(bag)
         out = root / "demo"
 
         def run_ingest() -> None:

@@ -1,6 +1,6 @@
 """Writing real ROS bags (ROS1 `.bag`, ROS2 sqlite3 / mcap directories, standalone `.mcap`).
 
-The simulator, the sample recording and the tests all write through `BagWriter`, which takes
+The simulator and the tests write through `BagWriter`, which takes
 messages built with `vagn.sim.messages` for the typestore of the bag's ROS version and serializes
 them with rosbags (ROS1 / CDR) into rosbags' or mcap's writers.
 """
