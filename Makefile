@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-DEMO   := demo_out
+DEMO   := runs/demo
 
 .PHONY: venv test test-fast lint bench demo clean
 
@@ -27,12 +27,13 @@ lint: venv
 bench: venv
 	@for script in benchmarks/bench_*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
 
-demo: venv  ## the whole pipeline on the built-in sample recording
+demo: venv  ## the pipeline on the built-in course (the stages land issue by issue)
 	mkdir -p $(DEMO)
-	test -e $(DEMO)/sample.bag || $(BIN)/python -m vagn.sim.sample $(DEMO)/sample.bag --duration 60
-	$(BIN)/vagn info $(DEMO)/sample.bag
-	$(BIN)/vagn ingest $(DEMO)/sample.bag --out $(DEMO)/demo --force
+	test -e $(DEMO)/demo.bag || $(BIN)/vagn simulate --out $(DEMO)/demo.bag --seed 0 --plot
+	$(BIN)/vagn info $(DEMO)/demo.bag
+	$(BIN)/vagn ingest $(DEMO)/demo.bag --out $(DEMO)/demo --force
 	$(BIN)/vagn info $(DEMO)/demo
+	@echo "demo: $(DEMO)/demo.bag, its ground truth $(DEMO)/segments.yaml, picture $(DEMO)/demo.png"
 
 clean:
-	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf runs .pytest_cache .mypy_cache .ruff_cache
