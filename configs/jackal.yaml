@@ -85,6 +85,7 @@ sim:                               # the built-in simulator (vagn simulate, vagn
     cost_factor: 0.8
     publish_period_s: 2.0          # republished, not replanned
     include_obstacles: false       # the static map holds the walls only: bins are for the lidar
+    replan: false                  # true: re-plan from the robot's pose at every publication
   demonstrator:                    # the human-like teleoperator (not a DWA)
     speed_mps: {grass: 0.6, cement: 1.4}
     clearance_m: {hostile: 0.40, nonhostile: 0.10}   # footprint to bin surface

@@ -169,6 +169,8 @@ class GlobalPlannerConfig:
     #: before the bins were set out), so the plan runs mid-corridor and the local planner alone
     #: decides how to pass each bin, as in the paper's course
     include_obstacles: bool = False
+    #: re-plan from the robot's pose at every publication (move_base's planner_frequency > 0)
+    replan: bool = False
 
 
 @dataclass(frozen=True)

@@ -81,3 +81,19 @@ def test_start_jitter_and_camera_rate() -> None:
 def test_step_before_reset_is_refused() -> None:
     with pytest.raises(RuntimeError):
         Simulator(straight_course(), CFG, render=False).step(0.0, 0.0)
+
+
+def test_the_plan_is_fixed_unless_replanning_is_configured() -> None:
+    sim = Simulator(straight_course(bins=False), CFG, render=False)
+    sim.reset(0)
+    first = sim.plan
+    for _ in range(sim.plan_every):
+        sim.step(1.0, 0.0)
+    assert sim.plan is first
+    replanning = CFG.with_overrides(sim={"global_planner": {"replan": True}})
+    sim = Simulator(straight_course(bins=False), replanning, render=False)
+    sim.reset(0)
+    for _ in range(sim.plan_every):
+        sim.step(1.0, 0.2)
+    assert np.hypot(*(sim.plan[0, :2] - sim.pose[:2])) < 0.05
+    assert np.hypot(*(sim.plan[-1, :2] - sim.course.goal)) < 1e-9

@@ -81,7 +81,7 @@ def demonstrate(
     demonstrator collides or cannot reach the goal."""
     cfg = sim.config
     path = demonstrator_path(
-        sim.course, cfg.robot, cfg.sim.demonstrator, sim.plan,
+        sim.course, cfg.robot, cfg.sim.demonstrator, sim.initial_plan,
         command_dt_s=sim.step_dt_s, physics_dt_s=sim.physics_dt_s,
     )
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(5)[4])
@@ -117,7 +117,7 @@ def demonstrate(
         contexts=np.asarray([o.context for o, _ in rows], dtype=np.int64),
         terrains=np.asarray([o.terrain for o, _ in rows], dtype=np.int64),
         path=path,
-        plan=sim.plan,
+        plan=sim.initial_plan,
     )
 
 
@@ -227,7 +227,6 @@ class _Recorder:
         s = config.sim
         self.odom_every = max(1, round(s.physics_rate_hz / s.odom_rate_hz))
         self.map_every = max(1, round(s.physics_rate_hz / 10.0))  # the localizer at 10 Hz
-        self.plan_every = max(1, round(s.global_planner.publish_period_s * s.scan_rate_hz))
         self.compressed = s.camera.compressed
         self.lidar = s.lidar
         self.camera = s.camera
@@ -268,7 +267,7 @@ class _Recorder:
                 self.tick += 1
                 if self.tick % self.odom_every == 0:
                     self._write_odom(t_ns, state)
-        if obs.step % self.plan_every == 0:
+        if obs.step % self.sim.plan_every == 0:
             bag.write(TOPICS["plan"], t, m.path(ts, t, MAP_FRAME, self.sim.plan))
         lidar = self.lidar
         bag.write(TOPICS["scan"], t, m.laser_scan(

@@ -10,6 +10,7 @@ this one class.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -17,6 +18,7 @@ from functools import cached_property
 import numpy as np
 
 from vagn.config import Config
+from vagn.errors import VagnError
 from vagn.sim.camera import Camera, Lighting
 from vagn.sim.course import Course
 from vagn.sim.geometry import collides
@@ -57,6 +59,8 @@ class StepResult:
 class Simulator:
     """The simulated robot on a course. `render=False` skips the camera (lidar-only runs)."""
 
+    plan: np.ndarray  #: the global plan now (M×3 in the map frame); see GlobalPlannerConfig.replan
+
     def __init__(
         self,
         course: Course,
@@ -76,10 +80,12 @@ class Simulator:
         self.camera = Camera(course, sim.camera, image_size) if render else None
         self.footprint = np.asarray(config.robot.footprint, dtype=np.float64)
         self._camera_every = max(1, round(sim.scan_rate_hz / sim.camera_rate_hz))
+        self.plan_every = max(1, round(sim.global_planner.publish_period_s * sim.scan_rate_hz))
         self._reset_done = False
+        self.plan = self.initial_plan
 
     @cached_property
-    def plan(self) -> np.ndarray:
+    def initial_plan(self) -> np.ndarray:
         """The global plan (M×3 x, y, yaw in the map frame) from the course start to its goal."""
         return plan_global_path(
             self.course, self.config.robot, self.config.sim.global_planner
@@ -102,6 +108,9 @@ class Simulator:
             x, y = x + float(dx), y + float(dy)
             yaw += float(jitter_rng.uniform(-start_jitter_rad, start_jitter_rad))
         self.state = RobotState(x, y, yaw)
+        self.plan = self.initial_plan
+        if start_jitter_m > 0 and self.config.sim.global_planner.replan:
+            self._replan()
         self.step_index = 0
         self.collided = False
         self._image: np.ndarray | None = None
@@ -122,7 +131,17 @@ class Simulator:
             ):
                 self.collided = True
         self.step_index += 1
+        if self.config.sim.global_planner.replan and self.step_index % self.plan_every == 0:
+            self._replan()
         return StepResult(self._observe(), self.collided, self.reached_goal, ticks)
+
+    def _replan(self) -> None:
+        """Plan again from where the robot is; keep the old plan if it is stuck in a wall."""
+        with contextlib.suppress(VagnError):
+            self.plan = plan_global_path(
+                self.course, self.config.robot, self.config.sim.global_planner,
+                start_xy=(self.state.x_m, self.state.y_m),
+            )
 
     # ------------------------------------------------------------------ state
     @property
