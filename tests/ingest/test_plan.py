@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vagn.ingest.plan import clip_windows, local_goals
+from vagn.ingest.plan import clip_windows, local_goals, pruned_starts
 
 
 def transform_global_plan_reference(
@@ -100,3 +100,33 @@ def test_local_goal_one_metre_ahead_in_robot_frame() -> None:
     assert local_goals(plan, first, last, np.array([[50.0, 0.0, 0.0]]), 1.0) == pytest.approx(
         np.zeros((1, 2))
     )
+
+
+def _u_plan() -> np.ndarray:
+    """Out along y=0 for 8 m, round a half circle of radius 1.5, back along y=3."""
+    out = np.column_stack([np.arange(0.0, 8.0, 0.05), np.zeros(160)])
+    a = np.linspace(-np.pi / 2, np.pi / 2, 95)
+    turn = np.column_stack([8.0 + 1.5 * np.cos(a), 1.5 + 1.5 * np.sin(a)])
+    back = np.column_stack([np.arange(8.0, 0.0, -0.05), np.full(160, 3.0)])
+    return np.concatenate([out, turn, back])
+
+
+def test_pruning_history_keeps_the_driven_leg_out_of_the_window() -> None:
+    plan = _u_plan()
+    # the robot drives the plan, then is on the way back, 3 m from the leg it drove
+    robots = plan[::10]
+    starts = pruned_starts(plan, robots)
+    assert np.all(np.diff(starts) >= 0)
+    back = robots[:, 1] > 2.9
+    first, _ = clip_windows(plan, robots, 5.0, starts)
+    assert np.all(plan[first[back], 1] > 2.0)  # the window starts on the leg back
+    # without the history, transformGlobalPlan alone starts on the first leg
+    first_only, _ = clip_windows(plan, robots, 5.0)
+    assert np.any(plan[first_only[back], 1] < 1.0)
+
+
+def test_pruning_keeps_its_start_while_the_robot_strays() -> None:
+    plan = _u_plan()
+    robots = np.array([[2.0, 0.0], [4.0, 1.4], [5.0, 0.0]])  # 1.4 m off the plan, then back
+    assert list(pruned_starts(plan, robots)) == [21, 21, 81]
+    assert list(pruned_starts(plan, robots[2:], start=100)) == [100]  # never backwards

@@ -26,7 +26,7 @@ from vagn.errors import VagnError
 from vagn.ingest import convert as c
 from vagn.ingest.bags import BagFile, TopicInfo, sha256_of
 from vagn.ingest.dataset import FORMAT_VERSION, check_output_dir, write_demo
-from vagn.ingest.plan import clip_windows, local_goals
+from vagn.ingest.plan import clip_windows, local_goals, pruned_starts
 from vagn.ingest.sync import latest_not_newer, sort_stream, uniform_steps
 from vagn.ingest.tf import TfBuffer
 from vagn.ingest.topics import TopicChoice, choose_topics
@@ -536,9 +536,16 @@ class _Reader:
         last = np.zeros(len(steps), dtype=np.int64)
         goals = np.zeros((len(steps), 2))
         starts = np.flatnonzero(np.r_[True, plan_index[1:] != plan_index[:-1]])
+        previous: np.ndarray | None = None
+        start = 0
         for g0, g1 in zip(starts, np.r_[starts[1:], len(steps)]):
             plan = payloads[plan_index[g0]][1]
-            f, lst = clip_windows(plan[:, :2], robot[g0:g1, :2], radius)
+            # a republished, identical plan continues the pruning; a new plan starts afresh
+            if previous is None or not np.array_equal(previous, plan):
+                start = 0
+            pruned = pruned_starts(plan[:, :2], robot[g0:g1, :2], start)
+            start, previous = int(pruned[-1]), plan
+            f, lst = clip_windows(plan[:, :2], robot[g0:g1, :2], radius, pruned)
             goals[g0:g1] = local_goals(plan[:, :2], f, lst, robot[g0:g1], lookahead)
             first[g0:g1], last[g0:g1] = f, lst
         counts = np.maximum(last - first + 1, 0)

@@ -5,6 +5,15 @@ points until the first one within R of the robot, then keep points up to and inc
 one beyond R, where R is half the larger side of the local costmap. prunePlan and everything after
 it belong to the planner models (`vagn.planners`), which receive this clipped plan.
 
+One piece of prunePlan's effect is carried here because it is *state*: TrajectoryPlannerROS
+prunes its stored copy of the global plan every cycle, so the part the robot has driven past
+is gone for good (until a new plan arrives). Without that, a course whose route comes back
+within R of itself (a U-turn) would hand the planner the leg it has already driven.
+`pruned_starts` replays that history: per step, the first plan point within 1 m at or after
+the previous step's. Where no point is within 1 m, ROS would erase the whole plan; vagn keeps
+the previous start instead, so that one moment of a human straying from the plan does not blank
+the rest of the demonstration.
+
 Both functions are vectorized over the steps that share one plan message; the robot poses are
 given in the plan's own frame (distances do not depend on the frame).
 """
@@ -16,21 +25,41 @@ import numpy as np
 _CHUNK = 512  # steps per block: bounds the steps × plan-points distance matrix
 
 
+PRUNE_DISTANCE_SQ = 1.0  #: prunePlan keeps points from the first one closer than 1 m
+
+
+def pruned_starts(plan_xy: np.ndarray, robots_xy: np.ndarray, start: int = 0) -> np.ndarray:
+    """Per robot position (in order), where the pruned plan starts (see the module docstring)."""
+    out = np.empty(len(robots_xy), dtype=np.int64)
+    for k, (x, y) in enumerate(robots_xy):
+        ahead = plan_xy[start:]
+        near = np.flatnonzero((ahead[:, 0] - x) ** 2 + (ahead[:, 1] - y) ** 2 < PRUNE_DISTANCE_SQ)
+        if len(near):
+            start += int(near[0])
+        out[k] = start
+    return out
+
+
 def clip_windows(
-    plan_xy: np.ndarray, robots_xy: np.ndarray, radius_m: float
+    plan_xy: np.ndarray,
+    robots_xy: np.ndarray,
+    radius_m: float,
+    starts: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per robot position, the [first, last] indices of transformGlobalPlan's window
-    (first > last: an empty window, when no plan point is within R)."""
+    """Per robot position, the [first, last] indices of transformGlobalPlan's window over the
+    plan from `starts` on (default: the whole plan); first > last: an empty window, when no
+    plan point is within R."""
     n, m = len(robots_xy), len(plan_xy)
     first = np.zeros(n, dtype=np.int64)
     last = np.full(n, -1, dtype=np.int64)
     if m == 0:
         return first, last
+    starts = np.zeros(n, dtype=np.int64) if starts is None else starts
     cols = np.arange(m)
     for s in range(0, n, _CHUNK):
         r = robots_xy[s : s + _CHUNK]
         d2 = (plan_xy[None, :, 0] - r[:, 0:1]) ** 2 + (plan_xy[None, :, 1] - r[:, 1:2]) ** 2
-        inside = d2 <= radius_m * radius_m
+        inside = (d2 <= radius_m * radius_m) & (cols[None, :] >= starts[s : s + _CHUNK, None])
         any_inside = inside.any(axis=1)
         f = np.argmax(inside, axis=1)
         beyond = ~inside & (cols[None, :] >= f[:, None])
