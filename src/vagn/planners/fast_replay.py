@@ -988,11 +988,12 @@ def _grids(
     key = ("fast_grids", cells, cost_scaling_factor)
     if key not in step._cache:
         costs = step.costs(inflation_radius, cost_scaling_factor)
-        model_key = ("grids", cells, cost_scaling_factor)  # plan_step's cache, shared
+        model_key = step.grids_key(inflation_radius)  # plan_step's cache, shared
         grids = step._cache.get(model_key)
         if grids is None:
             case = step.case("trajectory_planner", {}, inflation_radius, cost_scaling_factor)
             grids = TrajectoryPlannerModel(case).grids()
+            step._cache[model_key] = grids
         pg = np.empty(costs.shape + (2,), dtype=np.int32)
         pg[..., 0] = grids[0]
         pg[..., 1] = grids[1]

@@ -47,11 +47,19 @@ class ReplayStep:
         if key not in self._cache:
             d = self.window.distance_cells
             reach = d <= cells
-            cost = inflation_cost(
-                np.where(reach, d, 0.0), res, self.inscribed_radius, cost_scaling_factor
-            )
-            self._cache[key] = np.where(reach, cost, 0).astype(np.uint8)
+            out = np.zeros(d.shape, dtype=np.uint8)
+            # most of a window is far from any obstacle: cost only the cells within reach
+            out[reach] = inflation_cost(d[reach], res, self.inscribed_radius, cost_scaling_factor)
+            self._cache[key] = out
         return self._cache[key]
+
+    def grids_key(self, inflation_radius: float) -> tuple[str, float]:
+        """The cache key of the path and goal grids: they depend on the costs only through the
+        cells that block the search (cost ≥ 253: lethal, or inscribed within the inflation
+        radius), and those stop changing once the radius passes the inscribed radius."""
+        res = self.window.grid.resolution
+        cells = math.ceil(inflation_radius / res)
+        return ("grids", min(float(cells), self.inscribed_radius / res))
 
     def case(
         self,
@@ -140,11 +148,7 @@ def plan_step(
         from vagn.planners.trajectory_planner import TrajectoryPlannerModel
 
         model = TrajectoryPlannerModel(case)
-        key = (
-            "grids",
-            math.ceil(inflation_radius / step.window.grid.resolution),
-            cost_scaling_factor,
-        )
+        key = step.grids_key(inflation_radius)
         if key not in step._cache:
             step._cache[key] = model.grids()
         return model.plan(step._cache[key])
