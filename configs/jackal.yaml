@@ -95,3 +95,36 @@ sim:                               # the built-in simulator (vagn simulate, vagn
     speed_noise_tau_s: 1.5
     turn_noise_radps: 0.05
     turn_noise_tau_s: 0.5
+
+planner:                           # the local planner that is tuned, replayed and exported
+  name: trajectory_planner         # or dwa_local_planner
+  trajectory_planner:              # TrajectoryPlannerROS in DWA mode (Jackal / BARN); not tuned
+    dwa: true
+    min_vel_x: 0.1
+    min_in_place_vel_theta: 0.314
+    holonomic_robot: false
+    escape_vel: -0.5
+    sim_time: 1.7
+    sim_granularity: 0.05
+    angular_sim_granularity: 0.05
+    meter_scoring: true
+    controller_frequency: 20.0
+  dwa_local_planner:
+    min_vel_x: 0.1
+    sim_time: 1.7
+    sim_granularity: 0.05
+    angular_sim_granularity: 0.05
+    controller_frequency: 20.0
+
+tune:                              # CMA-ES per context (Eq. 1)
+  free: [max_vel_x, max_vel_theta, vx_samples, vtheta_samples, occdist_scale,
+         path_distance_bias, goal_distance_bias, inflation_radius]
+  bounds: {}                       # e.g. {max_vel_x: [0.2, 1.5]}; default: APPLD's boxes
+  start: {}                        # e.g. {max_vel_x: 0.8}; default: the Jackal/BARN set
+  weight_v: 1.0                    # H: ||a - f||_H = sqrt(weight_v dv² + weight_w dω²)
+  weight_w: 0.25
+  budget: 1000                     # objective evaluations per context
+  popsize: 10
+  sigma0: 0.25                     # of each box's width
+  min_steps: 30
+  too_few_steps: error             # or: default (keep the default set, flagged in the library)

@@ -26,7 +26,7 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("robot:\n  footprint: [[0, 0], [1, 1]]\n", "at least 3 points"),
         ("topics: [1, 2]\n", "'topics' must be a mapping"),
         ("a: [\n", "not valid YAML"),
-        ("planner: {}\n", "unknown key 'planner'"),
+        ("planer: {}\n", "unknown key .planer."),
     ],
 )
 def test_bad_configs_name_the_key(tmp_path: Path, text: str, message: str) -> None:

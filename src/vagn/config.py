@@ -226,6 +226,108 @@ class SimConfig:
         self.demonstrator.validate(where)
 
 
+TUNABLE = (
+    "max_vel_x", "max_vel_theta", "vx_samples", "vtheta_samples", "occdist_scale",
+    "path_distance_bias", "goal_distance_bias", "inflation_radius",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The local planner that is tuned and replayed, and its parameters that are not tuned,
+    under their ROS names. Acceleration limits come from the robot section."""
+
+    name: str = "trajectory_planner"  #: or "dwa_local_planner"
+    #: TrajectoryPlannerROS in DWA mode, as the Jackal (BARN) runs it
+    trajectory_planner: dict[str, float | bool] = field(
+        default_factory=lambda: {
+            "dwa": True, "min_vel_x": 0.1, "min_in_place_vel_theta": 0.314,
+            "holonomic_robot": False, "escape_vel": -0.5, "sim_time": 1.7,
+            "sim_granularity": 0.05, "angular_sim_granularity": 0.05, "meter_scoring": True,
+            "controller_frequency": 20.0,
+        }
+    )
+    dwa_local_planner: dict[str, float | bool] = field(
+        default_factory=lambda: {
+            "min_vel_x": 0.1, "sim_time": 1.7, "sim_granularity": 0.05,
+            "angular_sim_granularity": 0.05, "controller_frequency": 20.0,
+        }
+    )
+
+    def fixed(self, robot: RobotConfig) -> dict[str, float | bool]:
+        """The non-tuned parameters handed to the planner model with every tuned set."""
+        own = self.trajectory_planner if self.name == "trajectory_planner" else (
+            self.dwa_local_planner
+        )
+        limits = {"acc_lim_x": robot.acc_lim_x_mps2, "acc_lim_theta": robot.acc_lim_theta_radps2}
+        return {**own, **limits}
+
+    def validate(self, where: str, robot: RobotConfig) -> None:
+        if self.name not in ("trajectory_planner", "dwa_local_planner"):
+            raise VagnError(
+                f"{where}: planner.name must be trajectory_planner or dwa_local_planner, "
+                f"got '{self.name}'"
+            )
+        from vagn.planners.params import space_for
+
+        tuned = set(space_for(self.name).names)
+        clash = sorted(tuned & set(self.fixed(robot)))
+        if clash:
+            raise VagnError(f"{where}: planner.{self.name}.{clash[0]} is a tuned parameter "
+                            "(set its start in tune.start instead)")
+        try:
+            if self.name == "trajectory_planner":
+                from vagn.planners.trajectory_planner import TpParams
+
+                TpParams.from_params(dict(self.fixed(robot)))
+            else:
+                from vagn.planners.dwa import DwaParams
+
+                DwaParams.from_params(dict(self.fixed(robot)))
+        except VagnError as err:
+            raise VagnError(f"{where}: planner.{self.name}: {err.message}") from None
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    """CMA-ES per context (Eq. 1): which parameters, their boxes, the loss weights, the budget."""
+
+    free: tuple[str, ...] = TUNABLE  #: tuned by CMA-ES; the others stay at their start
+    #: boxes replacing the built-in ones (APPLD's), e.g. {max_vel_x: [0.2, 1.5]}
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: starting values replacing the configured defaults (the Jackal/BARN set)
+    start: dict[str, float] = field(default_factory=dict)
+    weight_v: float = 1.0  #: H's entry for the linear-velocity error, (m/s)⁻²
+    weight_w: float = 0.25  #: H's entry for the turn-rate error, (rad/s)⁻²
+    budget: int = 1000  #: objective evaluations per context (a parameter set over its steps)
+    popsize: int = 10  #: CMA-ES's default for 8 parameters
+    sigma0: float = 0.25  #: initial step size, as a fraction of each box's width
+    min_steps: int = 30  #: a context with fewer steps ...
+    too_few_steps: str = "error"  #: ... is an error, or ("default") keeps the defaults, flagged
+
+    def validate(self, where: str, planner: str) -> None:
+        from vagn.planners.params import space_for
+
+        space = space_for(planner)
+        names = set(space.names)
+        for label, keys in (("free", self.free), ("bounds", self.bounds), ("start", self.start)):
+            unknown = sorted(set(keys) - names)
+            if unknown:
+                raise VagnError(f"{where}: tune.{label}: unknown {planner} parameter "
+                                f"'{unknown[0]}' (tunable: {', '.join(space.names)})")
+        try:
+            space.with_bounds(dict(self.bounds), dict(self.start))
+        except VagnError as err:
+            raise VagnError(f"{where}: tune: {err.message}") from None
+        if self.budget < 1 or self.popsize < 2 or not 0 < self.sigma0 <= 1 or self.min_steps < 1:
+            raise VagnError(f"{where}: tune.budget ≥ 1, tune.popsize ≥ 2, 0 < tune.sigma0 ≤ 1 "
+                            "and tune.min_steps ≥ 1 are required")
+        if self.weight_v < 0 or self.weight_w < 0 or self.weight_v + self.weight_w == 0:
+            raise VagnError(f"{where}: tune.weight_v and tune.weight_w must be ≥ 0, not both 0")
+        if self.too_few_steps not in ("error", "default"):
+            raise VagnError(f"{where}: tune.too_few_steps must be 'error' or 'default'")
+
+
 @dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -233,6 +335,8 @@ class Config:
     ingest: IngestConfig = field(default_factory=IngestConfig)
     local_costmap: LocalCostmapConfig = field(default_factory=LocalCostmapConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    tune: TuneConfig = field(default_factory=TuneConfig)
     source: str = "<defaults>"
 
     @classmethod
@@ -261,6 +365,8 @@ class Config:
         config.robot.validate(where)
         config.ingest.validate(where)
         config.sim.validate(where)
+        config.planner.validate(where, config.robot)
+        config.tune.validate(where, config.planner.name)
         return config
 
     def to_dict(self) -> dict[str, Any]:
@@ -326,10 +432,16 @@ def _coerce(hint: Any, value: Any, where: str, key: str) -> Any:
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
-        return _coerce(inner[0], value, where, key)
+        for i, alternative in enumerate(inner):  # the first alternative that fits
+            try:
+                return _coerce(alternative, value, where, key)
+            except VagnError:
+                if i == len(inner) - 1:
+                    raise
+        raise AssertionError("unreachable")
     if origin is dict:
-        if not isinstance(value, dict) or not value:
-            raise VagnError(f"{where}: '{key}' must be a non-empty mapping")
+        if not isinstance(value, dict):
+            raise VagnError(f"{where}: '{key}' must be a mapping")
         return {
             _coerce(args[0], k, where, key): _coerce(args[1], v, where, f"{key}.{k}")
             for k, v in value.items()
