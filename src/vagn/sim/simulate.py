@@ -18,18 +18,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from vagn.atomic import remove_path, replace_path, temporary_sibling, write_text
+from vagn.atomic import remove_path, replace_path, temporary_sibling
 from vagn.config import Config
 from vagn.errors import VagnError
+from vagn.segment.segments import from_labels
 from vagn.sim import messages as m
 from vagn.sim.bagwrite import STORAGES, BagWriter, Storage
 from vagn.sim.course import Course
 from vagn.sim.demonstrator import Demonstrator, DemoPath, demonstrator_path
 from vagn.sim.world import Observation, Simulator, StepResult
 
-SEGMENTS_FORMAT_VERSION = 1
 FORMATS: dict[str, Storage] = {
     "ros1": "ros1",
     "ros2-sqlite3": "ros2-sqlite3",
@@ -121,32 +120,6 @@ def demonstrate(
     )
 
 
-def segments_from_contexts(
-    context_names: tuple[str, ...], stamps_ns: np.ndarray, contexts: np.ndarray, step_s: float,
-    source: str,
-) -> dict[str, object]:
-    """The ground truth as `segments.yaml` data: contiguous time ranges (ROS time, s) of one
-    context each; a step at time t belongs to the segment with start_s ≤ t < end_s."""
-    change = np.flatnonzero(np.diff(contexts)) + 1
-    starts = np.concatenate([[0], change])
-    ends = np.concatenate([change, [len(contexts)]])
-    segments = []
-    for a, b in zip(starts, ends):
-        end_ns = stamps_ns[b] if b < len(stamps_ns) else stamps_ns[-1] + round(step_s * 1e9)
-        segments.append({
-            "context": context_names[int(contexts[a])],
-            "start_s": round(float(stamps_ns[a]) / 1e9, 6),
-            "end_s": round(float(end_ns) / 1e9, 6),
-        })
-    return {
-        "format_version": SEGMENTS_FORMAT_VERSION,
-        "contexts": list(context_names),
-        "time": "ros",
-        "source": source,
-        "segments": segments,
-    }
-
-
 @dataclass(frozen=True)
 class SimulationResult:
     bag: Path
@@ -196,7 +169,7 @@ def simulate(
         with BagWriter(tmp_bag, kind) as bag:
             recorder = _Recorder(bag, sim, config)
             demo = demonstrate(sim, seed, recorder.on_step)
-        seg = segments_from_contexts(
+        truth = from_labels(
             the_course.context_names, demo.stamps_ns, demo.contexts, sim.step_dt_s,
             source=f"vagn simulate: ground truth of course '{the_course.name}', seed {seed}",
         )
@@ -204,7 +177,7 @@ def simulate(
     except BaseException:
         remove_path(tmp_bag)
         raise
-    write_text(segments, yaml.safe_dump(seg, sort_keys=False))
+    truth.write(segments)
     if plot is not None:
         from vagn.sim.plot import plot_course
 

@@ -1,0 +1,1 @@
+"""Segmentation: the visual context of every step (by hand, as the paper, or automatically)."""
