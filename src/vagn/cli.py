@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
 
 from vagn.config import Config
 from vagn.errors import VagnError
@@ -207,6 +208,125 @@ def simulate(
             progress=lambda done, total: bar.update(task, completed=done, total=total),
         )
     out_console.print(result.summary(), highlight=False)
+
+
+@app.command()
+def segment(
+    demo: Annotated[Path, typer.Argument(help="demo directory (from vagn ingest)")],
+    manual: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--manual", help="segments YAML by hand (contexts + time or step ranges)"),
+    ] = None,
+    auto: Annotated[bool, typer.Option("--auto", help="find the contexts automatically")] = False,
+    contexts: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option("--contexts", "-k", help="with --auto: how many (default: chosen)"),
+    ] = None,
+    truth: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--truth", help="with --auto: score against these segments (e.g. simulate's)"),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+) -> None:
+    """Write DEMO/segments.yaml (and segments.png): the context of every step.
+
+    Example: vagn segment runs/demo/demo --manual runs/demo/segments.yaml
+    """
+    from vagn.segment.core import segment as run_segment
+
+    if contexts is not None and not auto:
+        raise VagnError("--contexts goes with --auto")
+    result = run_segment(demo, manual=manual, auto=auto, num_contexts=contexts, truth=truth,
+                         seed=seed)
+    out_console.print(result.summary(), highlight=False)
+
+
+@app.command()
+def tune(
+    demo: Annotated[Path, typer.Argument(help="demo directory with segments.yaml")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the library YAML to write")],
+    config: ConfigOpt = None,
+    segments: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--segments", help="segments YAML (default: DEMO/segments.yaml)"),
+    ] = None,
+    workers: Annotated[int, typer.Option("--workers", "-j", help="contexts in parallel")] = 1,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    budget: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option("--budget", help="objective evaluations per context (default: config)"),
+    ] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="continue a killed run")] = False,
+    planner: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option("--planner", help="trajectory_planner (default) or dwa_local_planner"),
+    ] = None,
+) -> None:
+    """Tune the planner's parameters per context with CMA-ES (Eq. 1) into a library.
+
+    Example: vagn tune runs/demo/demo --out runs/demo/library.yaml --workers 2 --seed 0
+    """
+    from vagn.tune.core import tune as run_tune
+
+    cfg = Config.from_yaml(config).with_overrides(planner={"name": planner})
+    cfg.planner.validate(cfg.source, cfg.robot)
+    cfg.tune.validate(cfg.source, cfg.planner.name)
+    n_budget = budget if budget is not None else cfg.tune.budget
+    with Progress(
+        TextColumn("{task.description:>6}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("best loss {task.fields[best]}"),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=not err_console.is_terminal,
+    ) as bar:
+        tasks: dict[str, Any] = {}
+
+        def report(name: str, evaluations: int, total: int, best: float) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total, best="-")
+            bar.update(tasks[name], completed=min(evaluations, total), best=f"{best:.4f}")
+
+        result = run_tune(demo, out, cfg, segments=segments, workers=workers, seed=seed,
+                          budget=n_budget, resume=resume, progress=report)
+    table = Table(title=f"{result.library.planner} library → {result.path}")
+    for col in ("context", "steps", "loss (defaults)", "loss (tuned)", "evaluations", "time (s)"):
+        table.add_column(col, justify="right")
+    for name, steps, before, after, evals, secs, fallback in result.table():
+        table.add_row(name, str(steps), f"{before:.4f}",
+                      "defaults (too few steps)" if fallback else f"{after:.4f}",
+                      str(evals), f"{secs:.1f}")
+    out_console.print(table)
+
+
+@app.command("replay")
+def replay_cmd(
+    demo: Annotated[Path, typer.Argument(help="demo directory")],
+    library: Annotated[Path, typer.Option("--library", "-l", help="library YAML (vagn tune)")],
+    context: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option("--context", help="replay every step with this context's set"),
+    ] = None,
+    default: Annotated[
+        bool, typer.Option("--default", help="replay every step with the default set")
+    ] = False,
+    out: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--out", "-o", help="where replay.csv and replay.png go (default: DEMO)"),
+    ] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Per step: the demonstrated command, the replayed one and move_base's own (planner_cmd),
+    as CSV, with agreement figures and a plot.
+
+    Example: vagn replay runs/demo/demo --library runs/demo/library.yaml --default
+    """
+    from vagn.tune.replay_report import replay_library
+
+    summary = replay_library(demo, library, Config.from_yaml(config), context=context,
+                             default=default, out_dir=out)
+    out_console.print(summary.text(), highlight=False)
 
 
 def main() -> None:
