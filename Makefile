@@ -33,7 +33,10 @@ demo: venv  ## the pipeline on the built-in course (the stages land issue by iss
 	$(BIN)/vagn info $(DEMO)/demo.bag
 	$(BIN)/vagn ingest $(DEMO)/demo.bag --out $(DEMO)/demo --force
 	$(BIN)/vagn info $(DEMO)/demo
-	@echo "demo: $(DEMO)/demo.bag, its ground truth $(DEMO)/segments.yaml, picture $(DEMO)/demo.png"
+	$(BIN)/vagn segment $(DEMO)/demo --manual $(DEMO)/segments.yaml
+	$(BIN)/vagn tune $(DEMO)/demo --out $(DEMO)/library.yaml --workers 2 --seed 0
+	@echo "demo: $(DEMO)/demo.bag (ground truth $(DEMO)/segments.yaml, picture $(DEMO)/demo.png),"
+	@echo "      the demo $(DEMO)/demo/ and its segments, the library $(DEMO)/library.yaml"
 
 clean:
 	rm -rf runs .pytest_cache .mypy_cache .ruff_cache

@@ -27,6 +27,15 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("topics: [1, 2]\n", "'topics' must be a mapping"),
         ("a: [\n", "not valid YAML"),
         ("planer: {}\n", "unknown key .planer."),
+        ("tune:\n  free: [max_vel_x, speed]\n", "unknown trajectory_planner parameter 'speed'"),
+        ("tune:\n  bounds: {max_vel_x: [0.1, 60.0]}\n", "must lie inside ROS's range"),
+        ("tune:\n  budget: 0\n", "tune.budget"),
+        ("tune:\n  too_few_steps: skip\n", "too_few_steps"),
+        ("planner:\n  name: teb\n", "planner.name"),
+        ("planner:\n  trajectory_planner: {simtime: 1.0}\n", "unknown .*'simtime'"),
+        ("planner:\n  trajectory_planner: {max_vel_x: 1.0}\n", "is a tuned parameter"),
+        ("sim:\n  scan_rate_hz: 30\n", "multiple of sim.scan_rate_hz"),
+        ("sim:\n  demonstrator: {speed_mps: {grass: -1}}\n", "must be positive"),
     ],
 )
 def test_bad_configs_name_the_key(tmp_path: Path, text: str, message: str) -> None:

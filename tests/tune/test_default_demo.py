@@ -1,0 +1,67 @@
+"""Tuning the simulator's default demonstration with the default budget (slow: ~3 minutes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vagn.config import Config
+from vagn.ingest import Demo, ingest
+from vagn.planners.replay import build_steps
+from vagn.segment.core import segment
+from vagn.segment.segments import Segmentation
+from vagn.sim.simulate import simulate
+from vagn.tune.core import tune
+from vagn.tune.library import Library
+from vagn.tune.objective import ContextObjective
+
+pytestmark = pytest.mark.slow
+GRASS, CEMENT = ("GO", "GH", "GN"), ("CO", "CH", "CN")
+
+
+def _demo(root: Path, seed: int) -> Path:
+    sim = simulate(root / f"demo{seed}.bag", seed=seed, segments=root / f"truth{seed}.yaml")
+    demo = ingest([sim.bag], root / f"demo{seed}", Config()).out
+    segment(demo, manual=sim.segments)
+    return demo
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Library, Path]:
+    root = tmp_path_factory.mktemp("default-demo")
+    demo = _demo(root, 1)
+    result = tune(demo, root / "library.yaml", Config(), workers=2, seed=0)
+    return result.library, _demo(root, 2)
+
+
+def test_tuning_halves_the_loss(tuned: tuple[Library, Path]) -> None:
+    lib, _ = tuned
+    ratios = [e.fit["loss_tuned"] / e.fit["loss_default"] for e in lib.contexts.values()]
+    assert len(ratios) == 6 and all(e.fit["evaluations"] >= 1000 for e in lib.contexts.values())
+    assert np.mean(ratios) <= 0.5, ratios
+
+
+def test_the_library_transfers_to_another_demonstration(tuned: tuple[Library, Path]) -> None:
+    lib, other = tuned
+    config = Config()
+    demo = Demo.load(other)
+    seg = Segmentation.load(other / "segments.yaml")
+    labels = seg.labels(demo.stamp_ns)
+    steps = build_steps(demo, config)
+    for k, name in enumerate(seg.contexts):
+        obj = ContextObjective([steps[i] for i in np.flatnonzero(labels == k)], lib.space,
+                               tuple(lib.names), lib.fixed, 10.0, 1.0, 0.25)
+        default = np.asarray([lib.default[n] for n in lib.names], dtype=np.float64)
+        own = np.asarray([lib.values(name)[n] for n in lib.names], dtype=np.float64)
+        before, after = obj.losses(np.stack([default, own]))
+        assert after < before, (name, before, after)
+
+
+def test_cement_is_tuned_faster_and_hostile_bins_wider(tuned: tuple[Library, Path]) -> None:
+    lib, _ = tuned
+    speed = {n: lib.values(n)["max_vel_x"] for n in lib.contexts}
+    assert min(speed[c] for c in CEMENT) > max(speed[g] for g in GRASS), speed
+    radius = {n: lib.values(n)["inflation_radius"] for n in lib.contexts}
+    assert radius["GH"] > radius["GN"] and radius["CH"] > radius["CN"], radius
