@@ -117,8 +117,9 @@ planner:                           # the local planner that is tuned, replayed a
     controller_frequency: 20.0
 
 tune:                              # CMA-ES per context (Eq. 1)
-  free: [max_vel_x, max_vel_theta, vx_samples, vtheta_samples, occdist_scale,
-         path_distance_bias, goal_distance_bias, inflation_radius]
+  free: null                       # null: all eight (max_vel_x, max_vel_theta, vx_samples,
+                                   # vtheta_samples — vth_samples for dwa_local_planner —,
+                                   # occdist_scale, path/goal_distance_bias, inflation_radius)
   bounds: {}                       # e.g. {max_vel_x: [0.2, 1.5]}; default: APPLD's boxes
   start: {}                        # e.g. {max_vel_x: 0.8}; default: the Jackal/BARN set
   weight_v: 1.0                    # H: ||a - f||_H = sqrt(weight_v dv² + weight_w dω²)

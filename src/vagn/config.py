@@ -226,11 +226,6 @@ class SimConfig:
         self.demonstrator.validate(where)
 
 
-TUNABLE = (
-    "max_vel_x", "max_vel_theta", "vx_samples", "vtheta_samples", "occdist_scale",
-    "path_distance_bias", "goal_distance_bias", "inflation_radius",
-)  # fmt: skip
-
 
 @dataclass(frozen=True)
 class PlannerConfig:
@@ -292,7 +287,8 @@ class PlannerConfig:
 class TuneConfig:
     """CMA-ES per context (Eq. 1): which parameters, their boxes, the loss weights, the budget."""
 
-    free: tuple[str, ...] = TUNABLE  #: tuned by CMA-ES; the others stay at their start
+    #: tuned by CMA-ES (None: all of the planner's tunable parameters); the others stay at start
+    free: tuple[str, ...] | None = None
     #: boxes replacing the built-in ones (APPLD's), e.g. {max_vel_x: [0.2, 1.5]}
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: starting values replacing the configured defaults (the Jackal/BARN set)
@@ -305,12 +301,18 @@ class TuneConfig:
     min_steps: int = 30  #: a context with fewer steps ...
     too_few_steps: str = "error"  #: ... is an error, or ("default") keeps the defaults, flagged
 
+    def free_names(self, planner: str) -> tuple[str, ...]:
+        from vagn.planners.params import space_for
+
+        return tuple(self.free) if self.free is not None else tuple(space_for(planner).names)
+
     def validate(self, where: str, planner: str) -> None:
         from vagn.planners.params import space_for
 
         space = space_for(planner)
         names = set(space.names)
-        for label, keys in (("free", self.free), ("bounds", self.bounds), ("start", self.start)):
+        for label, keys in (("free", self.free or ()), ("bounds", self.bounds),
+                            ("start", self.start)):
             unknown = sorted(set(keys) - names)
             if unknown:
                 raise VagnError(f"{where}: tune.{label}: unknown {planner} parameter "
@@ -324,6 +326,8 @@ class TuneConfig:
                             "and tune.min_steps ≥ 1 are required")
         if self.weight_v < 0 or self.weight_w < 0 or self.weight_v + self.weight_w == 0:
             raise VagnError(f"{where}: tune.weight_v and tune.weight_w must be ≥ 0, not both 0")
+        if self.free is not None and not self.free:
+            raise VagnError(f"{where}: tune.free must name at least one parameter (or be null)")
         if self.too_few_steps not in ("error", "default"):
             raise VagnError(f"{where}: tune.too_few_steps must be 'error' or 'default'")
 

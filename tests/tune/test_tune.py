@@ -31,7 +31,8 @@ def _objective(demo_dir: Path, context: str, config: Config) -> ContextObjective
     labels = seg.labels(demo.stamp_ns)
     steps = build_steps(demo, config)
     chosen = [steps[i] for i in np.flatnonzero(labels == seg.contexts.index(context))]
-    return ContextObjective(chosen, space_for("trajectory_planner"), tuple(config.tune.free),
+    return ContextObjective(chosen, space_for("trajectory_planner"),
+                            config.tune.free_names("trajectory_planner"),
                             dict(config.planner.fixed(config.robot)), 10.0, 1.0, 0.25)
 
 

@@ -137,7 +137,8 @@ def tune(
         inflation_layer=config.local_costmap.inflation_layer,
         meta={"demo": Path(demo_dir).name, "segments": seg_path.name, "seed": seed,
               "budget": budget,
-              "free": list(tc.free), "weights": {"v": tc.weight_v, "w": tc.weight_w},
+              "free": list(tc.free_names(space.planner)),
+              "weights": {"v": tc.weight_v, "w": tc.weight_w},
               "loss": "mean over the context's steps of sqrt(weight_v dv^2 + weight_w dw^2)",
               "cost_scaling_factor": config.local_costmap.cost_scaling_factor},
     )
@@ -169,7 +170,8 @@ def _objective(index: int) -> ContextObjective:
     chosen = np.flatnonzero(s["labels"] == index)
     config: Config = s["config"]
     return ContextObjective(
-        steps=[steps[i] for i in chosen], space=s["space"], free=tuple(config.tune.free),
+        steps=[steps[i] for i in chosen], space=s["space"],
+        free=config.tune.free_names(s["space"].planner),
         fixed=s["fixed"], cost_scaling_factor=config.local_costmap.cost_scaling_factor,
         weight_v=config.tune.weight_v, weight_w=config.tune.weight_w,
     )
