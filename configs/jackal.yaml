@@ -125,7 +125,7 @@ tune:                              # CMA-ES per context (Eq. 1)
   weight_v: 1.0                    # H: ||a - f||_H = sqrt(weight_v dv² + weight_w dω²)
   weight_w: 0.25
   budget: 1000                     # objective evaluations per context
-  popsize: 10
-  sigma0: 0.25                     # of each box's width
+  popsize: 16
+  sigma0: 0.3                      # of each box's width
   min_steps: 30
   too_few_steps: error             # or: default (keep the default set, flagged in the library)

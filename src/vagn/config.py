@@ -296,8 +296,8 @@ class TuneConfig:
     weight_v: float = 1.0  #: H's entry for the linear-velocity error, (m/s)⁻²
     weight_w: float = 0.25  #: H's entry for the turn-rate error, (rad/s)⁻²
     budget: int = 1000  #: objective evaluations per context (a parameter set over its steps)
-    popsize: int = 10  #: CMA-ES's default for 8 parameters
-    sigma0: float = 0.25  #: initial step size, as a fraction of each box's width
+    popsize: int = 16  #: CMA-ES draws per generation (its default for 8 parameters: 10)
+    sigma0: float = 0.3  #: initial step size, as a fraction of each box's width
     min_steps: int = 30  #: a context with fewer steps ...
     too_few_steps: str = "error"  #: ... is an error, or ("default") keeps the defaults, flagged
 

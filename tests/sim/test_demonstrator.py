@@ -54,7 +54,8 @@ def test_default_course_demonstration(default_demo: Demonstration) -> None:
 
 def test_the_human_is_smooth_and_noisy_but_not_jerky(default_demo: Demonstration) -> None:
     v = default_demo.commands[:, 0]
-    assert np.abs(np.diff(v)).max() < 0.1  # no jumps at 20 Hz
+    step = 1.5 * CFG.sim.demonstrator.accel_mps2 / CFG.sim.scan_rate_hz
+    assert np.abs(np.diff(v)).max() <= step + 1e-9  # a thumb moves the stick smoothly
     cruising = default_demo.terrains == TERRAIN_TYPES.index("grass")
     assert 0.005 < np.std(v[cruising][50:-50]) < 0.06  # some wobble
 

@@ -5,7 +5,10 @@ box's width, so `sigma0` is a fraction of the box for every parameter alike — 
 normalise the search — while integer parameters (vx_samples, vtheta_samples) stay on their own
 integer grid, declared to cma as `integer_variables`. It starts from the configured defaults,
 whose loss is evaluated first (so the result is never worse than the defaults). A whole
-population is evaluated in one batched replay.
+population is evaluated in one batched replay. The loss is piecewise constant (the planner
+chooses one of its sampled commands), so cma's own stopping rules (flat fitness, tolerances)
+can fire long before the budget is spent: the run then restarts around the best point with a
+doubled population (IPOP) until the budget is used.
 
 Resuming: the optimizer is pickled after every `tell`, together with numpy's global random
 state — with integer variables cma draws from it, so the pickle alone would not continue
@@ -40,6 +43,7 @@ class ContextFit:
     loss_tuned: float
     evaluations: int
     generations: int
+    restarts: int
     seed: int
     time_s: float
 
@@ -70,15 +74,16 @@ def run_cmaes(
             progress(fit.evaluations, fit.loss_tuned)
         return fit
     started = time.perf_counter()
-    if state is None:
-        lower, upper = objective.lower, objective.upper
-        width = np.maximum(upper - lower, 1e-12)
-        x0 = objective.start
+    lower, upper = objective.lower, objective.upper
+    width = np.maximum(upper - lower, 1e-12)
+
+    def start(x0: np.ndarray, restart: int) -> Any:
+        """A fresh optimizer; restarts (IPOP) double the population and take their own seed."""
         opts: dict[str, Any] = {
             "bounds": [lower.tolist(), upper.tolist()],
             "CMA_stds": width.tolist(),
-            "popsize": popsize,
-            "seed": seed,
+            "popsize": popsize * 2 ** min(restart, 3),
+            "seed": seed + 7919 * restart,
             "maxfevals": budget,
             "verbose": -9,
             "verb_log": 0,
@@ -86,12 +91,17 @@ def run_cmaes(
         }
         if objective.integer_indices:
             opts["integer_variables"] = objective.integer_indices
-        np.random.seed(seed)  # cma's integer handling draws from the global state
+        np.random.seed(opts["seed"])  # cma's integer handling draws from the global state
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            es = cma.CMAEvolutionStrategy(x0.tolist(), sigma0, opts)
+            return cma.CMAEvolutionStrategy(x0.tolist(), sigma0, opts)
+
+    if state is None:
+        x0 = objective.start
+        es = start(x0, 0)
         loss0 = float(objective.losses(x0[None, :])[0])
         best_x, best_loss, evaluations, generations, elapsed = x0.copy(), loss0, 1, 0, 0.0
+        restarts = 0
     else:
         es = state["es"]
         # the pickle turned cma's sampler (bound to numpy's global RandomState) into a copy;
@@ -104,9 +114,15 @@ def run_cmaes(
         evaluations, generations, elapsed = (
             state["evaluations"], state["generations"], state["elapsed"]
         )
+        restarts = state["restarts"]
     if progress is not None:
         progress(evaluations, best_loss)
-    while evaluations < budget and not es.stop():
+    while evaluations < budget:
+        if es.stop():
+            # the loss is piecewise constant (the planner picks one of its samples), so cma's
+            # flat-fitness and tolerance stops come early: restart around the best point
+            restarts += 1
+            es = start(best_x, restarts)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             population = np.asarray(es.ask())
@@ -126,13 +142,13 @@ def run_cmaes(
                 "fingerprint": fingerprint, "done": False, "es": es,
                 "np_random": np.random.get_state(), "loss0": loss0, "best_x": best_x,
                 "best_loss": best_loss, "evaluations": evaluations, "generations": generations,
-                "elapsed": elapsed + time.perf_counter() - started,
+                "restarts": restarts, "elapsed": elapsed + time.perf_counter() - started,
             })
         if progress is not None:
             progress(evaluations, best_loss)
     fit = ContextFit(
         values=objective.values(best_x), loss_default=loss0, loss_tuned=best_loss,
-        evaluations=evaluations, generations=generations, seed=seed,
+        evaluations=evaluations, generations=generations, restarts=restarts, seed=seed,
         time_s=elapsed + time.perf_counter() - started,
     )
     if checkpoint is not None:

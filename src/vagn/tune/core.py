@@ -125,7 +125,7 @@ def tune(
             entries[name] = ContextEntry(fit.values, {
                 "steps": int(counts[k]), "loss_default": round(fit.loss_default, 6),
                 "loss_tuned": round(fit.loss_tuned, 6), "evaluations": fit.evaluations,
-                "generations": fit.generations, "seed": fit.seed,
+                "generations": fit.generations, "restarts": fit.restarts, "seed": fit.seed,
             })
         else:
             entries[name] = ContextEntry(dict(space.to_values(_start_vector(space))),
