@@ -21,6 +21,7 @@ import pytest
 from scipy.ndimage import distance_transform_edt
 
 from vagn.errors import VagnError
+from vagn.planners import fast_replay as fr
 from vagn.planners.costmap import (
     Grid,
     bresenham,
@@ -32,6 +33,7 @@ from vagn.planners.costmap import (
 from vagn.planners.fast_replay import replay_counts, replay_fast, replay_population_fast
 from vagn.planners.local_costmap import ObstacleWindow
 from vagn.planners.replay import ReplayStep, replay_model
+from vagn.planners.trajectory_planner import TrajectoryPlannerModel
 
 JACKAL = [[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]]
 KINDS = (
@@ -305,3 +307,103 @@ def test_outline_bounds_hold(radius: float | None) -> None:
                     d_mid = math.hypot(q[0] - mid[0], q[1] - mid[1])
                     assert d_mid <= half[v] + 1.0 + math.sqrt(0.5)
         assert worst_outline > 0.5  # the bound is not loose by much: cells do stick out
+
+
+def _model_forward(step: ReplayStep, params: dict[str, Any], radius: float) -> Any:
+    """The model's phase-F samples of a step, scored: (model, samples, costs, critics, start,
+    vel), or None where the step has no plan."""
+    model = TrajectoryPlannerModel(step.case("trajectory_planner", params, radius, CSF))
+    plan = model._plan()
+    if len(plan) == 0:
+        return None
+    grids = model.grids()
+    x, y, th = (float(np.float32(v)) for v in step.pose)
+    vel = (
+        float(np.float32(step.vel[0])),
+        float(np.float32(step.vel[1])),
+        float(np.float32(step.vel[2])),
+    )
+    window = model._window(x, y, vel[0], vel[2], plan[-1])
+    fwd = model._forward_samples(*window)
+    cost, _, critics = model._score(fwd, (x, y, th), vel, grids, plan)
+    return model, fwd, cost, critics, (x, y, th), vel
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_certified_first_pass_is_sound(seed: int) -> None:
+    """Shortcut 4 against the model, sample by sample: a sample it finds invalid is invalid, and
+    for a valid one pd and gd at the last point are the model's and occ' is at most its occ."""
+    rng = np.random.default_rng(300 + seed)
+    steps = synthetic_steps(60 + seed, 20)
+    checked = certain = 0
+    for k, step in enumerate(steps):
+        params, radius = box_params(rng, minimal=(k % 7 == 0))
+        scored = _model_forward(step, params, radius)
+        if scored is None:
+            continue
+        model, fwd, cost, critics, (x, y, th), vel = scored
+        p = model.p
+        sf, si, fp = fr._static(step)
+        costs, pg = fr._grids(step, radius, CSF)
+        dist = np.ascontiguousarray(step.window.distance_cells, dtype=np.float32)
+        res = step.window.grid.resolution
+        far = math.ceil(radius / res) + 0.01 + sf[fr._RCELLS] + 1.0 + math.sqrt(2.0)
+        vmag = np.sqrt(fwd.vx * fwd.vx + fwd.vy * fwd.vy)
+        n = np.maximum(
+            (
+                np.maximum(
+                    vmag * p.sim_time / p.sim_granularity,
+                    np.abs(fwd.vth) / p.angular_sim_granularity,
+                )
+                + 0.5
+            ).astype(np.int64),
+            1,
+        )
+        nf = len(fwd.vx)
+        out = [np.zeros(nf, dtype=np.int64) for _ in range(4)]
+        for cert_min in (0.0, 0.3):
+            fr._fast_first_pass(
+                nf, np.ascontiguousarray(fwd.vx), np.ascontiguousarray(fwd.vth), n, x, y, th,
+                vel[0], vel[1], vel[2], 0, p.sim_time, p.acc_lim_x, p.acc_lim_theta, sf,
+                int(si[fr._SIZE_X]), int(si[fr._SIZE_Y]), far, fp, dist, costs, pg, cert_min,
+                *out,
+            )  # fmt: skip
+            code, pd, gd, occ = out
+            sure = code != fr._UNSURE
+            checked += nf
+            certain += int(sure.sum())
+            assert (cost[sure & (code != 0)] < 0).all(), f"step {k}: a valid sample dropped"
+            both = sure & (code == 0) & (cost >= 0)
+            assert (pd[both] == critics["path_dist"][both]).all(), f"step {k}: pd"
+            assert (gd[both] == critics["goal_dist"][both]).all(), f"step {k}: gd"
+            assert (occ[both] <= critics["occ"][both]).all(), f"step {k}: occ"
+    assert certain > checked // 3  # the shortcut is taken (not for sideways odometry or cert 0.3)
+
+
+def test_fallback_matches_model() -> None:
+    """With the certification margin raised (`cert`), samples go down the exact first pass."""
+    rng = np.random.default_rng(21)
+    steps = synthetic_steps(21, 16, size=120)
+    sets = [box_params(rng) for _ in range(4)]
+    params, radii = [p for p, _ in sets], [r for _, r in sets]
+    for cert in (0.02, 0.3, 0.5):
+        fast, _ = fr._run(steps, params, radii, CSF, False, cert=cert)
+        for k, (p, radius) in enumerate(sets):
+            model = replay_model(steps, "trajectory_planner", p, radius, CSF)
+            _assert_same(fast[k], model, f"cert {cert} set {k}")
+
+
+def test_speeds_already_at_the_sample() -> None:
+    """Without acceleration the samples are the odometry's speeds: the arc starts at point 0
+    (and with a slight one, after one step)."""
+    rng = np.random.default_rng(33)
+    steps = synthetic_steps(33, 20, size=120)
+    sets = []
+    for acc in (0.0, 0.0, 1e-3, 0.5):
+        params, radius = box_params(rng)
+        params.update(acc_lim_x=acc, acc_lim_theta=acc, min_vel_x=0.0, min_vel_theta=-2.2)
+        sets.append((params, radius))
+    fast = replay_population_fast(steps, [p for p, _ in sets], [r for _, r in sets], CSF)
+    for k, (params, radius) in enumerate(sets):
+        model = replay_model(steps, "trajectory_planner", params, radius, CSF)
+        _assert_same(fast[k], model, f"set {k} {params}")

@@ -8,7 +8,7 @@ module repeats its arithmetic operation for operation (float32 pose and odometry
 running sums, the step count as int(x + 0.5), the same expression order, Python's min/max
 semantics, libm's cos/sin/atan2 as numpy and CPython call them), and the tests compare the two
 on generated steps and parameter sets. `replay_counts` evaluates every sample in full, as ROS's
-loop does (no shortcut 3 below), and counts trajectories and points; tests and the benchmark
+loop does (no shortcuts 3 and 4 below), and counts trajectories and points; tests and the benchmark
 use it.
 
 Parameter features it does not handle raise `VagnError` (holonomic_robot, simple_attractor,
@@ -49,16 +49,53 @@ ceil(inflation_radius/res), r_c = the circumscribed radius of the *padded* footp
    (pb·pd + gd·gb) + occdist·occ' is a lower bound. A first pass rolls every sample out with
    cheap checks only (the centre cell on the map with path and goal distances below N, the
    vertices on the map near the border) and takes pd, gd at the last point; occ' is the largest
-   of point 0's occ, the centre cells' costs and the costs of the last point's vertex cells (all
-   part of occ: a vertex cell is an outline cell, and a lethal one makes the sample invalid).
+   of point 0's occ, the costs of the centre cells it checks and of the last point's vertex
+   cells (all part of occ: a vertex cell is an outline cell, and a lethal one makes the sample
+   invalid, as does a checked cell off the map or with no path). For phase F the first pass of
+   shortcut 4 checks only some of the points (a subset's costs still bound occ from below).
    Phase F takes the first sample of least cost, so samples are evaluated in full in (bound,
-   index) order until the next bound exceeds the best cost found (or equals it, with a later
-   index): none of the rest can be taken. A full evaluation stops as soon as its running bound
-   exceeds the best cost. Phase R is sequential (its look-ahead record changes), and each of its tests alone rejects
-   a sample, so a sample is dropped at the first that fails: |th| ≤ dth or th = 0, an invalid
-   first pass, the look-ahead cell off the map or not nearer than the record, or a bound
-   above the best cost (which only decreases). Phase B and goal handling are always evaluated
-   in full (B's −1/−2 code matters).
+   index) order (a binary heap keyed by (bound, index) pops them in the order of a stable
+   sort) until the next bound exceeds the best cost found (or equals it, with a later index):
+   none of the rest can be taken. A full evaluation stops as soon as its running bound exceeds
+   the best cost. Phase R is sequential (its look-ahead record changes), and each of its tests
+   alone rejects a sample, so a sample is dropped at the first that fails: |th| ≤ dth or
+   th = 0, an invalid first pass, the look-ahead cell off the map or not nearer than the
+   record, or a bound above the best cost (which only decreases). Phase B and goal handling are
+   always evaluated in full (B's −1/−2 code matters).
+4. **Phase F's first pass in cell units, with certified cells.** For a phase-F sample with no
+   sideways odometry whose rollout stays in the safe box of shortcut 2 (so no point or vertex
+   is off the map), the first pass tracks u = (x − ox)/res and v: from the model's own u₀, v₀
+   (the same float expression) and libm's cos/sin of the start heading, cos/sin advance by
+   rotation, (c, s) ← (c·cos d − s·sin d, s·cos d + c·sin d) with d = fl(vθ·dt), the model's
+   heading increment, and u ← u + fl(vx·dt/res)·c. Once both speeds equal the sample's (they
+   then stay so), the m steps left are an arc, summed in closed form by the identity (in the
+   reals) Σ_{i<m} cos(θ + i·d) = S·cos(θ + (m − 1)·d/2), S = sin(m·d/2)/sin(d/2) (S = m for
+   d = 0), the heading ending at θ + m·d; only its end point is checked (for 0 < |d/2| < 10⁻³
+   the steps are taken one by one). None of these floats is the model's, but each has a bound
+   E on |u − u_m|, u_m = fl(fl(x_m − ox)/res) from the model's own x_m: a cell int(u) is taken
+   only when u lies farther than E from every integer, and then u_m lies in the same open unit
+   interval, so the model has the same cell (u_m > 0 in the box). The bound, with ε = 2⁻⁵³, δ
+   = 10⁻¹⁴ assumed of the model's and libm's cos/sin (glibc: within 1 ulp, 1.1·10⁻¹⁶), A the
+   map's size in cells, X a bound on |x|, |y| on it, Θ on |θ|, L = V·sim_time/res + 1 the
+   longest path in cells and n the most points: the model's rounding puts u_m within 2.01εA +
+   n·ε·X/res + L·(2.02ε + δ) of the exact-real rollout P (true cos/sin, the model's float
+   speeds and headings); the rotation stays within ρ = 1.5(n + 1)(2δ + εΘ + 6ε) of the true
+   cos/sin of the model's heading (each step adds √2·δ for cos/sin d, εΘ for the model's
+   rounding of θ + d, 4.3ε for its own), so u stays within 2.01εA + n·ε(A + 1) + L(ρ + 4ε) of
+   P. The code takes E = 8× their sum (and at least 10⁻⁹ cells; about 10⁻⁹ here). The closed
+   form adds, per sample, |a|·(2·e_S + m·(e_T + 8ε) + 8ε + m²εΘ/2) + ε(A + 2), times 8, a the
+   step in cells: e_S = (δ + 2ε|g| + mδ)/σ + 2ε(m + 1) bounds S's error (g = fl(m·d/2), σ =
+   |fl(sin(d/2))| − δ ≤ |sin(d/2)|, |S| ≤ m), e_T = 2ρ + 8δ + 4ε|g| + 12ε the cosine's, and
+   m²εΘ/2 the model's heading roundings along the arc. A vertex cell at the last point adds
+   8·((|f_x| + |f_y|)/res·(h + δ + 6ε) + ε(X/res + 3A + 3)), h the bound on that point's
+   cos/sin (ρ, or 2ρ + 8δ + 16ε(|g| + 1) + mεΘ after an arc). A sample with a centre cell
+   that is not certain goes to the exact first pass (0.06 % in the benchmark, nearly all with
+   the robot at rest exactly on a cell border); an uncertain vertex cell is left out of occ'. So every cell taken is
+   the model's: the codes, pd and gd are exact, occ' is a lower bound of the exact pass's, and
+   only the arc's skipped points (their costs and no-path tests) make the bound weaker, which
+   can only cause an extra full evaluation. This needs the model's cos/sin within δ of the
+   true ones, not equal to libm's bits (which the exact paths need). Tests raise the least E
+   (`_run`'s cert) to send samples down the fallback.
 
 Data: per step, the float32-rounded and the raw pose and odometry, the goal distances and yaw
 error, the grid geometry and the padded footprint are packed once (cached on the step); per
@@ -96,6 +133,9 @@ _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 _jit_inline = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 _jit_parallel = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 _MARGIN_CELLS = 0.01  #: slack of the far-from-obstacle test (cells)
+_CERT_MIN = 1e-9  #: least distance to a cell border for a certified cell (cells, shortcut 4)
+_LIBM_ERR = 1e-14  #: bound assumed on libm's cos/sin error (glibc: within 1 ulp, ~1.1e-16)
+_UNSURE = -9  #: the fast first pass could not certify a cell
 _BORDER_M = 1e-6  #: slack of the footprint-inside-the-map test (m)
 
 # per-step float fields
@@ -130,8 +170,9 @@ _HAS_PLAN, _SIZE_X, _SIZE_Y = range(3)
     _XYTOL,
     _YAWTOL,
     _MAXROT,
-) = range(23)
-_NPF = 23
+    _CERT,
+) = range(24)
+_NPF = 24
 # per-member int fields
 _NVX, _NTH, _SLOT = range(3)
 _NPI = 3
@@ -263,6 +304,271 @@ def _walk(
             cx += ax
             cy += ay
     return worst
+
+
+@_jit
+def _fast_first_pass(
+    nf: int,
+    q_sx: np.ndarray,
+    q_sth: np.ndarray,
+    q_n: np.ndarray,
+    x: float,
+    y: float,
+    th: float,
+    vx0: float,
+    vy0: float,
+    vth0: float,
+    occ0: int,
+    sim_time: float,
+    acc_x: float,
+    acc_th: float,
+    sf: np.ndarray,
+    size_x: int,
+    size_y: int,
+    far: float,
+    fp: np.ndarray,
+    dist: np.ndarray,
+    costs: np.ndarray,
+    pg: np.ndarray,
+    cert_min: float,
+    r_code: np.ndarray,
+    r_pd: np.ndarray,
+    r_gd: np.ndarray,
+    r_occ: np.ndarray,
+) -> None:
+    """Shortcut 4: phase F's first pass in cell units, cos/sin by rotation, the arc after the
+    speed ramps in closed form, every cell taken only when certain (the coordinates farther
+    than the proven margin from a cell border, and at least `cert_min`). Fills r_code (0, −1,
+    −2), r_pd, r_gd (the last point's) and r_occ (a lower bound of occ) for the first nf
+    samples, or sets r_code to _UNSURE for those it leaves to the exact first pass (sideways
+    odometry, a rollout that may come near the map's border, a centre cell not certain)."""
+    ox, oy, res = sf[_OX], sf[_OY], sf[_RES]
+    xlo, xhi, ylo, yhi = sf[_XLO], sf[_XHI], sf[_YLO], sf[_YHI]
+    impossible = size_x * size_y
+    nv = fp.shape[0]
+    pgf = pg.reshape(-1)
+    costsf = costs.reshape(-1)
+    distf = dist.reshape(-1)
+    # the margins: bounds on |u − the model's (x − ox)/res| (see the module docstring)
+    ulp = 2.0**-53
+    v_max = abs(vx0)
+    th_rate = abs(vth0)
+    n_f = 1
+    for q in range(nf):
+        v_max = max(v_max, abs(q_sx[q]))
+        th_rate = max(th_rate, abs(q_sth[q]))
+        n_f = max(n_f, q_n[q])
+    a_cells = float(max(size_x, size_y) + 2)
+    x_max = max(abs(ox), abs(oy), abs(ox + size_x * res), abs(oy + size_y * res)) + 1.0
+    theta_max = abs(th) + sim_time * th_rate + 1.0
+    f_max = 0.0
+    for k in range(nv):
+        f_max = max(f_max, abs(fp[k, 0]) + abs(fp[k, 1]))
+    rot_err = 1.5 * (n_f + 1) * (2.0 * _LIBM_ERR + ulp * theta_max + 6.0 * ulp)
+    path = v_max * sim_time / res + 1.0
+    cert = 8.0 * (
+        ulp * (6.0 * a_cells + n_f * (x_max / res + a_cells + 1.0))
+        + path * (rot_err + _LIBM_ERR + 8.0 * ulp)
+    )
+    cert = max(cert, cert_min)
+    hi = 1.0 - cert
+    fpr = np.empty((nv, 2))
+    for k in range(nv):
+        fpr[k, 0] = fp[k, 0] / res
+        fpr[k, 1] = fp[k, 1] / res
+    # point 0: the model's own cell coordinates and libm's cos/sin
+    u0 = (x - ox) / res
+    v0 = (y - oy) / res
+    c0 = math.cos(th)
+    s0 = math.sin(th)
+    cell0 = int(v0) * size_x + int(u0)
+    for q in range(nf):
+        r_code[q] = _UNSURE
+        if vy0 != 0.0:
+            continue
+        sx = q_sx[q]
+        sth = q_sth[q]
+        n = q_n[q]
+        span = max(abs(vx0), abs(sx)) * sim_time * (1.0 + 1e-6) + 1e-6
+        if not (xlo <= x - span and x + span <= xhi and ylo <= y - span and y + span <= yhi):
+            continue
+        dt = sim_time / n
+        dtr = dt / res
+        u = u0
+        v = v0
+        c = c0
+        s = s0
+        vx = vx0
+        w = vth0
+        cd = 1.0
+        sd = 0.0
+        d_prev = np.nan
+        occ = occ0
+        code = 0
+        cell = cell0
+        k = 0
+        margin = cert  # of the last point's cell
+        head = rot_err  # of its cos/sin
+        closed = False
+        arcs = True
+        while k + 1 < n:
+            if arcs and vx == sx and w == sth:
+                # the speeds have reached the sample's: the m steps left are an arc (or a
+                # line), summed in closed form: sum_i cos(θ + i·d) = S·cos(θ + (m − 1)·d/2),
+                # S = sin(m·d/2)/sin(d/2), and the heading ends at θ + m·d
+                m = n - 1 - k
+                a = vx * dtr
+                d = w * dt
+                if d == 0.0:
+                    big = a * float(m)
+                    u = u + big * c
+                    v = v + big * s
+                    err = float(m) * (rot_err + 8.0 * ulp)
+                else:
+                    h = 0.5 * d
+                    sh = math.sin(h)
+                    ch = math.cos(h)
+                    sigma = abs(sh) - _LIBM_ERR
+                    if abs(h) < 1e-3 or sigma <= 0.0:
+                        arcs = False  # step it out instead
+                        continue
+                    g = float(m) * h
+                    sg = math.sin(g)
+                    cg = math.cos(g)
+                    big = a * (sg / sh)
+                    cphi = cg * ch + sg * sh
+                    sphi = sg * ch - cg * sh
+                    u = u + big * (c * cphi - s * sphi)
+                    v = v + big * (s * cphi + c * sphi)
+                    ce = cg * cg - sg * sg
+                    se = 2.0 * sg * cg
+                    c, s = c * ce - s * se, s * ce + c * se
+                    err_s = (_LIBM_ERR + 2.0 * ulp * abs(g) + m * _LIBM_ERR) / sigma
+                    err_s += 2.0 * ulp * (m + 1)
+                    err_t = 2.0 * rot_err + 8.0 * _LIBM_ERR + 4.0 * ulp * abs(g) + 12.0 * ulp
+                    err = 2.0 * err_s + m * (err_t + 8.0 * ulp) + 8.0 * ulp
+                    head = 2.0 * rot_err + 8.0 * _LIBM_ERR + 16.0 * ulp * (abs(g) + 1.0)
+                err += 0.5 * m * m * ulp * theta_max
+                head += m * ulp * theta_max
+                margin = cert + 8.0 * (abs(a) * err + ulp * (a_cells + 2.0))
+                k = n - 1
+                closed = True
+                break
+            vx = _ramp(sx, vx, acc_x, dt)
+            a = vx * dtr
+            u = u + a * c
+            v = v + a * s
+            w = _ramp(sth, w, acc_th, dt)
+            d = w * dt
+            if d != d_prev:
+                d_prev = d
+                cd = math.cos(d)
+                sd = math.sin(d)
+            c, s = c * cd - s * sd, s * cd + c * sd
+            k += 1
+            mx = int(u)
+            my = int(v)
+            fu = u - mx
+            fv = v - my
+            if not (fu > cert and fu < hi and fv > cert and fv < hi):
+                code = _UNSURE
+                break
+            cell = my * size_x + mx
+            if impossible <= pgf[2 * cell + 1] or impossible <= pgf[2 * cell]:
+                code = -2
+                break
+            cc = costsf[cell]
+            if cc > occ:
+                occ = cc
+        if code == 0 and closed:
+            mx = int(u)
+            my = int(v)
+            fu = u - mx
+            fv = v - my
+            if not (fu > margin and fu < 1.0 - margin and fv > margin and fv < 1.0 - margin):
+                continue
+            cell = my * size_x + mx
+            if impossible <= pgf[2 * cell + 1] or impossible <= pgf[2 * cell]:
+                code = -2
+            cc = costsf[cell]
+            if cc > occ:
+                occ = cc
+        if code == _UNSURE:
+            continue
+        if code == 0 and distf[cell] <= far:
+            # the vertex cells at the last point (outline cells) bound occ; an uncertain one
+            # is left out
+            mv = margin + 8.0 * (
+                f_max / res * (head + _LIBM_ERR + 6.0 * ulp)
+                + ulp * (x_max / res + 3.0 * a_cells + 3.0)
+            )
+            for j in range(nv):
+                uv = u + (fpr[j, 0] * c - fpr[j, 1] * s)
+                vv = v + (fpr[j, 0] * s + fpr[j, 1] * c)
+                mx = int(uv)
+                my = int(vv)
+                fu = uv - mx
+                fv = vv - my
+                certain = fu > mv and fu < 1.0 - mv and fv > mv and fv < 1.0 - mv
+                if certain and 0 <= mx < size_x and 0 <= my < size_y:
+                    cv = costsf[my * size_x + mx]
+                    if cv >= 254:
+                        code = -1
+                    elif cv > occ:
+                        occ = cv
+        r_code[q] = code
+        r_pd[q] = pgf[2 * cell]
+        r_gd[q] = pgf[2 * cell + 1]
+        r_occ[q] = occ
+
+
+@_jit
+def _sift_down(bound: np.ndarray, heap: np.ndarray, size: int, i: int) -> None:
+    """Restore the heap below position i; the key of index j is (bound[j], j)."""
+    j = heap[i]
+    bj = bound[j]
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        c = heap[child]
+        bc = bound[c]
+        if child + 1 < size:
+            c2 = heap[child + 1]
+            b2 = bound[c2]
+            if b2 < bc or (b2 == bc and c2 < c):
+                child += 1
+                c = c2
+                bc = b2
+        if bc < bj or (bc == bj and c < j):
+            heap[i] = c
+            i = child
+        else:
+            break
+    heap[i] = j
+
+
+@_jit
+def _heap_build(bound: np.ndarray, heap: np.ndarray) -> int:
+    """The indices of the finite bounds as a heap in `heap`; returns their number."""
+    size = 0
+    for j in range(bound.shape[0]):
+        if bound[j] != np.inf:
+            heap[size] = j
+            size += 1
+    for i in range(size // 2 - 1, -1, -1):
+        _sift_down(bound, heap, size, i)
+    return size
+
+
+@_jit
+def _heap_pop(bound: np.ndarray, heap: np.ndarray, size: int) -> int:
+    """Remove the heap's top; returns the new size."""
+    size -= 1
+    if size > 0:
+        heap[0] = heap[size]
+        _sift_down(bound, heap, size, 0)
+    return size
 
 
 @_jit
@@ -637,6 +943,10 @@ def _plan_one(
         pgf = pg.reshape(-1)
         costsf = costs.reshape(-1)
         nv = fp.shape[0]
+        _fast_first_pass(
+            nf, q_sx, q_sth, q_n, x, y, th, vx0, vy0, vth0, occ0, sim_time, acc_x, acc_th, sf,
+            size_x, size_y, far, fp, dist, costs, pg, pf[_CERT], r_code, r_pd, r_gd, r_occ,
+        )  # fmt: skip
         group_n = -1
         group_sth = np.nan
         for q in range(nq):
@@ -644,6 +954,8 @@ def _plan_one(
             sth = q_sth[q]
             n = q_n[q]
             dt = sim_time / n
+            if q < nf and r_code[q] != _UNSURE:
+                continue
             if n != group_n or sth != group_sth:
                 # the headings depend on (sth, n) only: shared by the samples of a group,
                 # and so are their cos/sin (computed when first needed; NaN until then)
@@ -787,15 +1099,16 @@ def _plan_one(
                 bound[ci] = base[ci] + occs * float(r_occ[q])
             else:
                 bound[ci] = np.inf
-        order = np.argsort(bound, kind="mergesort")  # stable: ties in ROS's order
+        # a heap of the finite bounds, popped in (bound, index) order (ties in ROS's order)
+        heap = np.empty(nf, dtype=np.int64)
+        size = _heap_build(bound, heap)
         best = -1
-        for k in range(nf):
-            ci = order[k]
+        while size > 0:
+            ci = heap[0]
             lb = bound[ci]
-            if lb == np.inf:
-                break
             if best_cost >= 0 and (lb > best_cost or (lb == best_cost and ci > best)):
                 break
+            size = _heap_pop(bound, heap, size)
             sx = sxs[ci // nth]
             sth = ths[ci % nth]
             n = _steps(sx, 0.0, sth, sim_time, gran, agran)
@@ -1055,7 +1368,11 @@ def _run(
     inflation_radii: Sequence[float],
     cost_scaling_factor: float,
     full: bool,
+    cert: float = _CERT_MIN,
 ) -> tuple[np.ndarray, np.ndarray]:
+    """The commands and counts; `cert` (cells, at least the proven margin) is the least distance
+    to a cell border at which the fast first pass takes a cell (tests raise it to exercise the
+    fallback)."""
     if len(population_params) != len(inflation_radii):
         raise VagnError("fast replay: one inflation radius per parameter set")
     n_steps = len(steps)
@@ -1092,6 +1409,7 @@ def _run(
             slot_lists.append(ctx.slots[slot_key])
         pf[u], pi[u] = _member_rows(p, slot_of[slot_key])
         pf[u, _RADIUS] = radius
+        pf[u, _CERT] = cert
     costs = TypedList([c for c, _ in slot_lists])
     pgs = TypedList([g for _, g in slot_lists])
     out = np.zeros((len(parsed), n_steps, 3))
