@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -52,12 +53,18 @@ def remove_path(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
-def write_text(out: Path, text: str) -> None:
-    """Write a small text file atomically."""
+def write_with(out: Path, write: Callable[[Path], object]) -> Path:
+    """Have `write` fill a temporary sibling of `out`, then rename it into place."""
     tmp = temporary_sibling(out)
     try:
-        tmp.write_text(text)
+        write(tmp)
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    return out
+
+
+def write_text(out: Path, text: str) -> None:
+    """Write a small text file atomically."""
+    write_with(out, lambda tmp: tmp.write_text(text))

@@ -351,13 +351,7 @@ class Config:
                 return cls()
             path = DEFAULT_CONFIG
         path = Path(path)
-        if not path.is_file():
-            raise VagnError(f"config not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as err:
-            raise VagnError(f"{path}: not valid YAML ({err})") from None
-        return cls.from_dict(data, where=str(path))
+        return cls.from_dict(read_yaml(path, "config") or {}, where=str(path))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "<config>") -> Config:
@@ -396,6 +390,17 @@ def _replace_nested(obj: Any, values: dict[str, Any]) -> Any:
             value = _replace_nested(current, value)
         changes[name] = value
     return dataclasses.replace(obj, **changes)
+
+
+def read_yaml(path: Path, what: str) -> Any:
+    """A YAML file's data (`yaml.safe_load`), or a one-line error naming the file: every
+    config, course, segments and library file is read through here."""
+    if not path.is_file():
+        raise VagnError(f"{what} not found: {path}")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise VagnError(f"{path}: not valid YAML ({err})") from None
 
 
 def _plain(value: Any) -> Any:

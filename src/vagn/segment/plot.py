@@ -3,12 +3,11 @@ time with the context of every step."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
-from vagn.atomic import temporary_sibling
+from vagn.atomic import write_with
 
 _NAMED = {"GO": "#4caf50", "CO": "#9e9e9e", "GH": "#ff9800", "GN": "#2196f3", "CH": "#e65100",
           "CN": "#0d47a1"}  # the paper's contexts: green grass, grey cement, bin colours
@@ -62,11 +61,4 @@ def plot_segmentation(
     bottom.legend(handles=[Patch(color=c, label=n) for c, n in zip(colour, contexts)],
                   loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     fig.suptitle(title or "segmentation")
-    tmp = temporary_sibling(out_png)
-    try:
-        fig.savefig(tmp, format="png", dpi=90)
-        os.replace(tmp, out_png)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return out_png
+    return write_with(out_png, lambda tmp: fig.savefig(tmp, format="png", dpi=90))

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from vagn.atomic import write_text
+from vagn.config import read_yaml
 from vagn.errors import VagnError
 
 FORMAT_VERSION = 1
@@ -45,12 +46,7 @@ class Segmentation:
     @classmethod
     def load(cls, path: str | Path) -> Segmentation:
         path = Path(path)
-        if not path.is_file():
-            raise VagnError(f"segments file not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as err:
-            raise VagnError(f"{path}: not valid YAML ({err})") from None
+        data = read_yaml(path, "segments file")
         return cls.from_dict(data, where=str(path))
 
     @classmethod

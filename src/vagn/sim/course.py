@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from matplotlib.path import Path as MplPath
 
+from vagn.config import read_yaml
 from vagn.errors import VagnError
 
 FORMAT_VERSION = 1
@@ -71,12 +71,7 @@ class Course:
     def from_yaml(cls, path: str | Path | None = None) -> Course:
         """Load and validate a course file (the default course when `path` is None)."""
         path = Path(path) if path is not None else DEFAULT_COURSE
-        if not path.is_file():
-            raise VagnError(f"course not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as err:
-            raise VagnError(f"{path}: not valid YAML ({err})") from None
+        data = read_yaml(path, "course")
         return cls.from_dict(data, where=str(path))
 
     @classmethod

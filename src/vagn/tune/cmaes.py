@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from vagn.atomic import temporary_sibling
+from vagn.atomic import write_with
 from vagn.errors import VagnError
 from vagn.tune.objective import ContextObjective
 
@@ -157,13 +157,8 @@ def run_cmaes(
 
 
 def _save(path: Path, state: dict[str, Any]) -> None:
-    tmp = temporary_sibling(path)
-    try:
-        tmp.write_bytes(pickle.dumps(state))
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    data = pickle.dumps(state)
+    write_with(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _load(path: Path, fingerprint: str) -> dict[str, Any] | None:

@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from vagn.atomic import write_text
+from vagn.config import read_yaml
 from vagn.errors import VagnError
 from vagn.planners.params import INFLATION, ParameterSpace, space_for
 
@@ -79,12 +80,7 @@ class Library:
     @classmethod
     def load(cls, path: str | Path) -> Library:
         path = Path(path)
-        if not path.is_file():
-            raise VagnError(f"library not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as err:
-            raise VagnError(f"{path}: not valid YAML ({err})") from None
+        data = read_yaml(path, "library")
         return cls.from_dict(data, where=str(path))
 
     @classmethod

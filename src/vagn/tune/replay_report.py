@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vagn.atomic import temporary_sibling, write_text
+from vagn.atomic import write_text, write_with
 from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest import Demo
@@ -148,11 +147,4 @@ def _plot(out: Path, t: np.ndarray, human: np.ndarray, cmds: np.ndarray, planner
         ax.grid(alpha=0.3)
     ax_v.legend(fontsize=8, loc="upper right")
     ax_w.set_xlabel("time (s)")
-    tmp = temporary_sibling(out)
-    try:
-        fig.savefig(tmp, format="png", dpi=90)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return out
+    return write_with(out, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
