@@ -23,6 +23,7 @@ test-fast: venv  ## skip the slow end-to-end tests
 lint: venv
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
+	$(BIN)/vermin -q --no-tips --violations -t=3.8- --eval-annotations src/vagn/runtime
 
 bench: venv
 	@for script in benchmarks/bench_*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done

@@ -129,3 +129,35 @@ tune:                              # CMA-ES per context (Eq. 1)
   sigma0: 0.3                      # of each box's width
   min_steps: 30
   too_few_steps: error             # or: default (keep the default set, flagged in the library)
+
+context:                           # the context predictor (vagn train; the runtime predictor)
+  input_size: [96, 120]            # network input H × W; camera images are resized to it
+  scan_beams: 180                  # VG: the scan min-pooled to this many beams
+  scan_clip_m: 5.0                 # ranges (and +inf, NaN) clipped here, scaled to [0, 1]
+  epochs: 40
+  batch_size: 32
+  learning_rate: 0.001
+  weight_decay: 0.0001
+  val_fraction: 0.2                # a contiguous validation block inside every segment
+  guard_steps: 5                   # frames between training and validation blocks, in neither
+  patience: 8                      # early stopping on the validation loss
+  augment:                         # outdoor jitter (± fractions; crop: shift in pixels)
+    brightness: 0.25
+    contrast: 0.2
+    colour: 0.05                   # small: bins differ only in colour
+    crop_px: 6
+    shadow: 0.4                    # a random vertical band (shadow, sunlit wall) × 1 ± this
+  rate_hz: 5.0                     # runtime: predictions per second (the paper's 5 Hz)
+  hysteresis_frames: 3             # M: a new context must win M consecutive predictions
+  confidence_threshold: 0.6        # below it the predictor is unsure ...
+  unsure_hold_s: 2.0               # ... and keeps the current set T s, then the default set
+
+runtime:                           # the robot node (vagn export writes it into the bundle)
+  move_base: /move_base            # move_base's namespace: its planner and costmap servers
+  image_topic: /camera/image_raw   # a name ending in /compressed: sensor_msgs/CompressedImage
+  scan_topic: /front/scan          # VG models: the LaserScan
+  image_timeout_s: 1.0             # no image (VG: no scan) this long: the default set
+  min_reconfigure_interval_s: 0.5  # at most one update per server this often
+  server_timeout_s: 5.0            # how long to wait for a server before retrying
+  restore_default_on_exit: true    # put the default set back when the node stops
+  nav2_inflation_layer: inflation_layer  # the Nav2 local costmap's inflation plugin

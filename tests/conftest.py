@@ -140,3 +140,18 @@ def small_config(tmp_path: Path) -> Path:
     path = tmp_path / "small.yaml"
     path.write_text(text)
     return path
+
+
+@pytest.fixture(scope="session")
+def small_demo(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short simulated demo (straight course: GO, GH, CO, CN) with its true segments."""
+    from tests.sim.courses import simulated_bag
+    from vagn.config import Config
+    from vagn.ingest import ingest
+    from vagn.segment.core import segment
+
+    root = tmp_path_factory.mktemp("small-demo")
+    result = simulated_bag(root / "s.bag", length_m=8.0)
+    demo = ingest([result.bag], root / "demo", Config()).out
+    segment(demo, manual=result.segments)
+    return demo

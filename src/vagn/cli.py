@@ -329,6 +329,85 @@ def replay_cmd(
     out_console.print(summary.text(), highlight=False)
 
 
+@app.command()
+def train(
+    demo: Annotated[Path, typer.Argument(help="demo directory with segments.yaml")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the TorchScript model (.pt) to write; "
+                                      "model.onnx and a report land beside it")],
+    modality: Annotated[str, typer.Option("--modality", "-m", help="v (image) or vg "
+                                          "(image + scan)")] = "vg",
+    epochs: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option("--epochs", help="at most this many epochs (default: config)"),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    val_fraction: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option("--val-fraction", help="validation share of every segment"),
+    ] = None,
+    segments: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--segments", help="segments YAML (default: DEMO/segments.yaml)"),
+    ] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Train the context predictor (Eq. 2) on the demo's segments and export it as TorchScript
+    and ONNX, with the confusion matrix printed and saved as PNG.
+
+    Example: vagn train runs/demo/demo --modality vg --out runs/demo/model_vg.pt --seed 0
+    """
+    from vagn.context.core import format_confusion
+    from vagn.context.core import train as run_train
+
+    cfg = Config.from_yaml(config)
+    with Progress(
+        TextColumn("epoch"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("val loss {task.fields[loss]} accuracy {task.fields[acc]}"),
+        console=err_console, disable=not err_console.is_terminal,
+    ) as bar:
+        task = bar.add_task("train", total=epochs or cfg.context.epochs, loss="-", acc="-")
+
+        def report(epoch: int, total: int, _train: float, val: float, acc: float) -> None:
+            bar.update(task, completed=epoch, loss=f"{val:.3f}", acc=f"{acc:.1%}")
+
+        result = run_train(demo, out, cfg, modality.lower(), epochs=epochs, seed=seed,
+                           val_fraction=val_fraction, segments=segments, on_epoch=report)
+    out_console.print(f"{modality.upper()} on {result.device}: validation accuracy "
+                      f"{result.val_accuracy:.1%} (best epoch {result.best_epoch} of "
+                      f"{result.epochs_run})", highlight=False)
+    out_console.print(format_confusion(result.confusion, result.contexts), highlight=False)
+    out_console.print(f"wrote {result.model_path}, {result.onnx_path}, {result.report_path}, "
+                      f"{result.confusion_png}", highlight=False)
+
+
+@app.command()
+def predict(
+    model: Annotated[Path, typer.Argument(help="model.pt or model.onnx (vagn train)")],
+    source: Annotated[Path, typer.Argument(help="a demo directory or a bag")],
+    out: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--out", "-o", help="CSV to write (default: DEMO/predictions.csv or "
+                     "BAG.predictions.csv)"),
+    ] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Per-step predicted contexts and confidence (and the runtime policy's active set), with
+    agreement with the segment labels when the demo has them.
+
+    Example: vagn predict runs/demo/model_vg.pt runs/demo/demo
+    """
+    from vagn.context.core import predict as run_predict
+
+    result = run_predict(model, source, Config.from_yaml(config), out)
+    counts = {c: int((result.predicted == k).sum()) for k, c in enumerate(result.contexts)}
+    out_console.print(f"{len(result.predicted)} steps → {result.csv_path}; predicted: "
+                      + ", ".join(f"{c} {n}" for c, n in counts.items()), highlight=False)
+    if result.agreement is not None:
+        out_console.print(f"agreement with segments.yaml: {result.agreement:.1%}; recall: "
+                          + ", ".join(f"{c} {r:.1%}" for c, r in result.recall.items()),
+                          highlight=False)
+
+
 def main() -> None:
     """Entry point: click handles usage errors (exit 2) and --help; vagn's own bad-input errors
     print one line and exit 2."""

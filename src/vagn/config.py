@@ -333,6 +333,83 @@ class TuneConfig:
 
 
 @dataclass(frozen=True)
+class AugmentConfig:
+    """Training-time jitter for outdoor images (each a ± fraction, crops in pixels)."""
+
+    brightness: float = 0.25
+    contrast: float = 0.2
+    colour: float = 0.05  #: per-channel gain: kept small, since bins differ only in colour
+    crop_px: int = 6  #: random shift of up to this many pixels (edges replicated)
+    shadow: float = 0.4  #: a random vertical band (a shadow, a sunlit wall) scaled by 1 ± this
+
+
+@dataclass(frozen=True)
+class ContextConfig:
+    """The context predictor: the network's input, its training (Eq. 2), the runtime policy."""
+
+    input_size: tuple[int, int] = (96, 120)  #: network input H × W (images are resized to it)
+    scan_beams: int = 180  #: VG: the scan is min-pooled to this many beams
+    scan_clip_m: float = 5.0  #: ranges (and +inf, NaN) clipped here, then scaled to [0, 1]
+    epochs: int = 40
+    batch_size: int = 32
+    learning_rate: float = 0.001
+    weight_decay: float = 0.0001
+    val_fraction: float = 0.2  #: a contiguous block inside every segment
+    guard_steps: int = 5  #: frames between training and validation blocks, used by neither
+    patience: int = 8  #: early stopping: epochs without a lower validation loss
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    rate_hz: float = 5.0  #: runtime: predictions per second (the paper's 5 Hz)
+    hysteresis_frames: int = 3  #: M: a new context must win this many consecutive predictions
+    confidence_threshold: float = 0.6  #: below it the predictor is unsure
+    unsure_hold_s: float = 2.0  #: T: while unsure keep the current set this long, then defaults
+
+    def validate(self, where: str) -> None:
+        h, w = self.input_size
+        if h < 16 or w < 16:
+            raise VagnError(f"{where}: context.input_size must be at least 16×16 (four 2× "
+                            f"poolings), got {h}×{w}")
+        if self.scan_beams < 1 or self.scan_clip_m <= 0:
+            raise VagnError(f"{where}: context.scan_beams ≥ 1 and context.scan_clip_m > 0 "
+                            "are required")
+        if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0 or self.patience < 1:
+            raise VagnError(f"{where}: context.epochs, batch_size, patience ≥ 1 and "
+                            "learning_rate > 0 are required")
+        if not 0 < self.val_fraction < 0.5 or self.guard_steps < 0:
+            raise VagnError(f"{where}: context.val_fraction must lie in (0, 0.5) and "
+                            "guard_steps be ≥ 0")
+        if self.rate_hz <= 0 or self.hysteresis_frames < 1 or self.unsure_hold_s < 0:
+            raise VagnError(f"{where}: context.rate_hz > 0, hysteresis_frames ≥ 1 and "
+                            "unsure_hold_s ≥ 0 are required")
+        if not 0 <= self.confidence_threshold < 1:
+            raise VagnError(f"{where}: context.confidence_threshold must lie in [0, 1)")
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """The robot node (`vagn export` writes these into the bundle's runtime.yaml)."""
+
+    move_base: str = "/move_base"  #: move_base's namespace: its planner and costmap servers
+    image_topic: str = "/camera/image_raw"  #: a name ending in /compressed: CompressedImage
+    scan_topic: str = "/front/scan"  #: VG models: the LaserScan
+    image_timeout_s: float = 1.0  #: no image (VG: no scan) this long: the default set
+    min_reconfigure_interval_s: float = 0.5  #: at most one update per server this often
+    server_timeout_s: float = 5.0  #: how long to wait for a server (then retried)
+    restore_default_on_exit: bool = True  #: put the default set back when the node stops
+    nav2_inflation_layer: str = "inflation_layer"  #: the Nav2 local costmap's plugin name
+
+    def validate(self, where: str) -> None:
+        if not self.move_base.startswith("/") or not self.image_topic or not self.scan_topic:
+            raise VagnError(f"{where}: runtime.move_base must be an absolute ROS name and the "
+                            "topics must be given")
+        if (self.image_timeout_s <= 0 or self.min_reconfigure_interval_s < 0
+                or self.server_timeout_s <= 0):
+            raise VagnError(f"{where}: runtime.image_timeout_s > 0, server_timeout_s > 0 and "
+                            "min_reconfigure_interval_s ≥ 0 are required")
+        if not self.nav2_inflation_layer:
+            raise VagnError(f"{where}: runtime.nav2_inflation_layer must be given")
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     topics: TopicsConfig = field(default_factory=TopicsConfig)
@@ -341,6 +418,8 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    context: ContextConfig = field(default_factory=ContextConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     source: str = "<defaults>"
 
     @classmethod
@@ -365,6 +444,8 @@ class Config:
         config.sim.validate(where)
         config.planner.validate(where, config.robot)
         config.tune.validate(where, config.planner.name)
+        config.context.validate(where)
+        config.runtime.validate(where)
         return config
 
     def to_dict(self) -> dict[str, Any]:

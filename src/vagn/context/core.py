@@ -1,0 +1,205 @@
+"""`vagn train` and `vagn predict`: the context predictor's two entry points.
+
+`train` writes, next to `--out model.pt`: `model.onnx` (the same network), `model.report.json`
+(accuracy, confusion matrix, per-context recall, the loss history) and
+`model.confusion.png`. `predict` runs a model file through the runtime code on a demo or a bag
+and writes per-step predictions as CSV.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from torch import nn
+
+from vagn.atomic import write_text, write_with
+from vagn.config import Config
+from vagn.context.data import load_frames, split_by_time
+from vagn.context.export import export, metadata
+from vagn.context.train import EpochReport, confusion, fit, pick_device
+from vagn.errors import VagnError
+from vagn.runtime.model_file import MODALITIES, ContextModel, softmax
+from vagn.runtime.predictor import ContextPolicy
+from vagn.runtime.preprocess import images_to_input, scan_to_input
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    network: nn.Module  #: the trained network (eval mode, CPU), as exported
+    modality: str
+    model_path: Path
+    onnx_path: Path
+    report_path: Path
+    confusion_png: Path
+    contexts: tuple[str, ...]
+    val_accuracy: float
+    confusion: np.ndarray  #: rows true, columns predicted (validation frames)
+    best_epoch: int
+    epochs_run: int
+    device: str
+
+
+def train(demo: Path, out: Path, config: Config, modality: str, *, epochs: int | None = None,
+          seed: int = 0, val_fraction: float | None = None, segments: Path | None = None,
+          on_epoch: EpochReport | None = None) -> TrainResult:
+    """Train the V or VG context network on the demo's segments and export it."""
+    if modality not in MODALITIES:
+        raise VagnError(f"--modality must be one of {', '.join(MODALITIES)}, got '{modality}'")
+    cfg = config.context
+    n_epochs = cfg.epochs if epochs is None else epochs
+    fraction = cfg.val_fraction if val_fraction is None else val_fraction
+    if n_epochs < 1 or not 0 < fraction < 0.5:
+        raise VagnError("--epochs must be ≥ 1 and --val-fraction lie in (0, 0.5)")
+    if out.suffix != ".pt":
+        raise VagnError(f"--out must name a TorchScript file ending in .pt, got {out}")
+    frames = load_frames(Path(demo), cfg.input_size, cfg.scan_beams, cfg.scan_clip_m, segments)
+    rng = np.random.default_rng(seed)
+    train_idx, val_idx = split_by_time(frames.labels, fraction, cfg.guard_steps, rng,
+                                       frames.contexts)
+    trained = fit(frames, train_idx, val_idx, modality, cfg, n_epochs, seed, on_epoch)
+    k = len(frames.contexts)
+    matrix = confusion(trained.val_true, trained.val_pred, k)
+    accuracy = float(np.trace(matrix) / matrix.sum())
+    training = {"demo": str(demo), "seed": seed, "epochs_run": trained.epochs_run,
+                "best_epoch": trained.best_epoch, "val_accuracy": accuracy,
+                "train_steps": len(train_idx), "val_steps": len(val_idx)}
+    meta = metadata(frames.contexts, modality, cfg.input_size, trained.mean_rgb,
+                    trained.std_rgb, cfg.scan_beams, frames.scan_beams_in, cfg.scan_clip_m,
+                    training)
+    onnx_path = out.with_suffix(".onnx")
+    check = val_idx[:16]
+    export(trained.model, meta, out, onnx_path, frames.images[check], frames.scans[check])
+    recall = matrix.diagonal() / np.maximum(matrix.sum(axis=1), 1)
+    report = {**training, "modality": modality, "contexts": list(frames.contexts),
+              "confusion": matrix.tolist(),
+              "recall": dict(zip(frames.contexts, recall.round(4).tolist())),
+              "history": trained.history}
+    report_path = out.with_suffix(".report.json")
+    write_text(report_path, json.dumps(report, indent=2) + "\n")
+    png = out.with_suffix(".confusion.png")
+    plot_confusion(matrix, frames.contexts, f"{modality.upper()} validation accuracy "
+                   f"{accuracy:.1%}", png)
+    return TrainResult(trained.model, modality, out, onnx_path, report_path, png, frames.contexts, accuracy, matrix,
+                       trained.best_epoch, trained.epochs_run, pick_device().type)
+
+
+def plot_confusion(matrix: np.ndarray, contexts: tuple[str, ...], title: str,
+                   out_png: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.5, 4.0))
+    ax.imshow(matrix, cmap="Blues")
+    ax.set_xticks(range(len(contexts)), contexts)
+    ax.set_yticks(range(len(contexts)), contexts)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    for (i, j), v in np.ndenumerate(matrix):
+        ax.text(j, i, str(v), ha="center", va="center",
+                color="white" if v > matrix.max() / 2 else "black", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    try:
+        return write_with(out_png, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
+    finally:
+        plt.close(fig)
+
+
+def format_confusion(matrix: np.ndarray, contexts: tuple[str, ...]) -> str:
+    width = max(4, *(len(c) for c in contexts)) + 1
+    lines = ["true \\ predicted".ljust(width) + "".join(c.rjust(width) for c in contexts)]
+    for name, row in zip(contexts, matrix):
+        lines.append(name.ljust(width) + "".join(str(v).rjust(width) for v in row))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------- predict
+@dataclass(frozen=True)
+class Prediction:
+    csv_path: Path
+    contexts: tuple[str, ...]
+    predicted: np.ndarray  #: per step, index into `contexts`
+    confidence: np.ndarray
+    active: list[str]  #: the runtime policy's active set per step ("default" or a context)
+    agreement: float | None  #: per-frame agreement with segments.yaml, when present
+    recall: dict[str, float]
+
+
+def predict(model_path: Path, source: Path, config: Config, out: Path | None = None,
+            ingest_progress: Callable[[int], None] | None = None) -> Prediction:
+    """Per-step contexts of a demo directory or a bag (ingested to a temporary demo first)."""
+    model = ContextModel(model_path)
+    source = Path(source)
+    if not source.exists():
+        raise VagnError(f"not found: {source}")
+    if source.is_dir() and (source / "manifest.json").is_file():
+        return _predict_demo(model, source, config, out or source / "predictions.csv")
+    from vagn.ingest import ingest
+
+    with tempfile.TemporaryDirectory(prefix="vagn-predict-") as tmp:
+        demo = ingest([source], Path(tmp) / "demo", config).out
+        return _predict_demo(model, demo, config,
+                             out or source.with_name(source.name + ".predictions.csv"))
+
+
+def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path) -> Prediction:
+    from vagn.ingest import Demo
+
+    meta = model.metadata
+    demo = Demo.load(demo_dir)
+    raw = np.asarray(demo.require_images())
+    seg_file = demo_dir / "segments.yaml"
+    labels = None
+    if seg_file.is_file():
+        from vagn.segment.segments import Segmentation
+
+        seg = Segmentation.load(seg_file)
+        names = seg.contexts
+        unknown = [c for c in names if c not in meta.contexts]
+        if unknown:
+            raise VagnError(f"{seg_file}: context '{unknown[0]}' is not one the model knows "
+                            f"({', '.join(meta.contexts)})")
+        labels = np.asarray([meta.contexts.index(names[i])
+                             for i in seg.labels(demo.stamp_ns, where=str(seg_file))])
+    probs = []
+    for start in range(0, len(raw), 64):
+        x = images_to_input(raw[start:start + 64], "rgb8", meta.input_size)
+        s = None
+        if meta.modality == "vg":
+            s = scan_to_input(np.asarray(demo.scan_ranges[start:start + 64]), meta.scan_beams,
+                              meta.scan_clip_m, meta.scan_beams_in)
+        probs.append(softmax(model.logits(x, s)))
+    p = np.concatenate(probs)
+    predicted, confidence = p.argmax(axis=1), p.max(axis=1)
+    cfg = config.context
+    policy = ContextPolicy(cfg.hysteresis_frames, cfg.confidence_threshold, cfg.unsure_hold_s)
+    active = []
+    for t, k, c in zip(demo.time_s, predicted, confidence):
+        decision = policy.observe(meta.contexts[k], float(c), float(t))
+        active.append(decision.context or "default")
+    agreement, recall = None, {}
+    if labels is not None:
+        agreement = float((predicted == labels).mean())
+        for k, name in enumerate(meta.contexts):
+            if (labels == k).any():
+                recall[name] = float((predicted[labels == k] == k).mean())
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["step", "time_s", "predicted", "confidence", "active"]
+                    + (["label"] if labels is not None else []))
+    for i in range(len(p)):
+        row = [i, f"{demo.time_s[i]:.3f}", meta.contexts[predicted[i]], f"{confidence[i]:.4f}",
+               active[i]]
+        writer.writerow(row + ([meta.contexts[labels[i]]] if labels is not None else []))
+    write_text(out, buf.getvalue())
+    return Prediction(out, tuple(meta.contexts), predicted, confidence, active, agreement,
+                      recall)

@@ -1,0 +1,150 @@
+"""Training, exporting and predicting on a small simulated demo (a few epochs, small inputs)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tests.conftest import run_vagn
+from vagn.config import Config
+from vagn.context import predict, train
+from vagn.context.core import TrainResult
+from vagn.errors import VagnError
+from vagn.runtime.model_file import EXTRA_FILE, ContextModel, torchscript_notices_silenced
+
+
+def small_config() -> Config:
+    return Config().with_overrides(context={"input_size": (32, 40), "scan_beams": 90,
+                                            "epochs": 3, "batch_size": 16, "guard_steps": 2})
+
+
+@pytest.fixture(scope="module")
+def trained(small_demo: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, TrainResult]:
+    root = tmp_path_factory.mktemp("context")
+    return {m: train(small_demo, root / f"model_{m}.pt", small_config(), m, seed=0)
+            for m in ("v", "vg")}
+
+
+def _inputs(n: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(1)
+    return (rng.uniform(0, 1, (n, 3, 32, 40)).astype(np.float32),
+            rng.uniform(0, 1, (n, 90)).astype(np.float32))
+
+
+def _in_memory(result: TrainResult, images: np.ndarray, scans: np.ndarray) -> np.ndarray:
+    args = [torch.from_numpy(images)] + ([torch.from_numpy(scans)]
+                                         if result.modality == "vg" else [])
+    with torch.no_grad():
+        return result.network(*args).numpy()
+
+
+@pytest.mark.parametrize("modality", ["v", "vg"])
+def test_training_writes_both_files_with_their_metadata(trained, modality: str) -> None:
+    result = trained[modality]
+    for path in (result.model_path, result.onnx_path, result.report_path, result.confusion_png):
+        assert path.is_file(), path
+    report = json.loads(result.report_path.read_text())
+    assert report["modality"] == modality and len(report["confusion"]) == len(result.contexts)
+    assert 0.0 <= result.val_accuracy <= 1.0 and result.confusion.sum() == report["val_steps"]
+    images, scans = _inputs()
+    expected = _in_memory(result, images, scans)
+    for path in (result.model_path, result.onnx_path):
+        model = ContextModel(path)
+        meta = model.metadata
+        assert meta.contexts == list(result.contexts) and meta.modality == modality
+        assert meta.input_size == (32, 40) and meta.scan_beams == 90 and meta.scan_beams_in == 360
+        got = model.logits(images, scans if modality == "vg" else None)
+        np.testing.assert_allclose(got, expected, atol=1e-5, rtol=0)
+    assert ContextModel(result.onnx_path).backend == "onnxruntime"
+
+
+@pytest.mark.parametrize("suffix", [".pt", ".onnx"])
+def test_a_fresh_process_reproduces_the_trained_network(trained, tmp_path: Path,
+                                                        suffix: str) -> None:
+    result = trained["vg"]
+    images, scans = _inputs()
+    np.save(tmp_path / "images.npy", images)
+    np.save(tmp_path / "scans.npy", scans)
+    code = (
+        "import numpy as np, sys\n"
+        "from vagn.runtime.model_file import ContextModel\n"
+        "m = ContextModel(sys.argv[1])\n"
+        "out = m.logits(np.load(sys.argv[2] + '/images.npy'), np.load(sys.argv[2] + '/scans.npy'))\n"
+        "np.save(sys.argv[2] + '/out.npy', out)\n"
+    )
+    path = result.model_path.with_suffix(suffix)
+    done = subprocess.run([sys.executable, "-W", "error::DeprecationWarning", "-c", code,
+                           str(path), str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    got = np.load(tmp_path / "out.npy")
+    expected = _in_memory(result, images, scans)
+    if suffix == ".pt":
+        np.testing.assert_array_equal(got, expected)
+    else:
+        np.testing.assert_allclose(got, expected, atol=1e-5, rtol=0)
+
+
+def test_the_same_seed_gives_the_same_model(trained, small_demo: Path, tmp_path: Path) -> None:
+    again = train(small_demo, tmp_path / "again.pt", small_config(), "vg", seed=0)
+    other = train(small_demo, tmp_path / "other.pt", small_config(), "vg", seed=1)
+    first = trained["vg"].network.state_dict()
+    assert all(torch.equal(first[k], v) for k, v in again.network.state_dict().items())
+    assert not all(torch.equal(first[k], v) for k, v in other.network.state_dict().items())
+
+
+def test_predict_reports_agreement_with_the_segments(trained, small_demo: Path,
+                                                      tmp_path: Path) -> None:
+    result = trained["vg"]
+    pred = predict(result.onnx_path, small_demo, small_config(), tmp_path / "p.csv")
+    lines = (tmp_path / "p.csv").read_text().splitlines()
+    assert lines[0] == "step,time_s,predicted,confidence,active,label"
+    assert len(lines) - 1 == len(pred.predicted)
+    assert pred.agreement is not None and 0 <= pred.agreement <= 1
+    assert set(pred.recall) == set(result.contexts)
+    assert set(pred.active) <= {*result.contexts, "default"}
+    proc = run_vagn("predict", result.model_path, small_demo, "--out", tmp_path / "q.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "agreement" in proc.stdout
+
+
+def _rewrite_metadata(src: Path, dst: Path, change: dict) -> None:
+    extra = {EXTRA_FILE: ""}
+    with torchscript_notices_silenced():
+        module = torch.jit.load(str(src), _extra_files=extra)
+        meta = {**json.loads(extra[EXTRA_FILE]), **change}
+        torch.jit.save(module, str(dst), _extra_files={EXTRA_FILE: json.dumps(meta)})
+
+
+def test_foreign_and_newer_model_files_are_refused(trained, tmp_path: Path) -> None:
+    (tmp_path / "junk.pt").write_bytes(b"PK\x03\x04 not really a zip")
+    (tmp_path / "junk.onnx").write_bytes(b"\x08\x07 not a model")
+    newer, foreign = tmp_path / "newer.pt", tmp_path / "foreign.pt"
+    _rewrite_metadata(trained["v"].model_path, newer, {"format_version": 99})
+    _rewrite_metadata(trained["v"].model_path, foreign, {"kind": "something-else"})
+    for path, words in ((tmp_path / "junk.pt", "TorchScript"), (tmp_path / "junk.onnx", "not"),
+                        (newer, "format_version 99"), (foreign, "not a vagn"),
+                        (tmp_path / "missing.pt", "not found")):
+        with pytest.raises(VagnError, match=words):
+            ContextModel(path)
+    proc = run_vagn("predict", newer, tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_train_without_segments_exits_2_and_writes_nothing(small_demo: Path,
+                                                           tmp_path: Path) -> None:
+    import shutil
+
+    bare = tmp_path / "bare"
+    shutil.copytree(small_demo, bare)
+    (bare / "segments.yaml").unlink()
+    proc = run_vagn("train", bare, "--out", tmp_path / "m.pt", "--epochs", "1")
+    assert proc.returncode == 2 and "segment" in proc.stderr and "Traceback" not in proc.stderr
+    assert not list(tmp_path.glob("m.*"))
+    proc = run_vagn("train", small_demo, "--out", tmp_path / "m.pt", "--modality", "x")
+    assert proc.returncode == 2
