@@ -44,8 +44,8 @@ ingest:
     range_max_m: 30.0
 
 local_costmap:                     # move_base's local costmap (rolling window)
-  width_m: 10.0
-  height_m: 10.0
+  width_m: 6.0                     # half of it is how far ahead the planner takes the plan:
+  height_m: 6.0                    # 10 m reaches round a U-turn's wall (see config.py)
   resolution_m: 0.05
   obstacle_range_m: 2.5            # obstacle layer: returns nearer than this mark lethal cells
   raytrace_range_m: 3.0            # ... and rays clear up to this far

@@ -106,10 +106,15 @@ class IngestConfig:
 
 @dataclass(frozen=True)
 class LocalCostmapConfig:
-    """move_base's local costmap window (ROS defaults: 10 m × 10 m at 0.05 m)."""
+    """move_base's local costmap window (ROS defaults: 10 m × 10 m at 0.05 m; vagn: 6 m)."""
 
-    width_m: float = 10.0
-    height_m: float = 10.0
+    # 6 m, not the 10 m of some Jackal configs: TrajectoryPlannerROS takes the plan up to half
+    # the window ahead, and on a U-turn round a wall a 5 m window reaches the return leg
+    # behind it; cells of that wall beyond obstacle_range are cleared and never marked, so the
+    # goal distance leaks through the wall and the planner turns back (measured in the closed
+    # loop: the default set never finished the built-in course with 10 m, in 95 s with 6 m)
+    width_m: float = 6.0
+    height_m: float = 6.0
     resolution_m: float = 0.05
     obstacle_range_m: float = 2.5  #: the Jackal's obstacle layer (ROS default 2.5)
     raytrace_range_m: float = 3.0  #: ROS default 3.0

@@ -57,15 +57,16 @@ def test_sample_demo_content(demos: dict[str, Demo]) -> None:
     assert m["scan"]["mounting"]["translation"] == pytest.approx([0.12, 0.0, 0.3])
     assert m["frames"] == {"odom": "odom", "base": "base_link", "plan": "map"}
     assert demo.images is not None and demo.images.shape[1:] == (96, 120, 3)
-    # the plan, clipped to the 10 m costmap window: it passes the robot (which swerves up to
+    # the plan, clipped to the 6 m costmap window: it passes the robot (which swerves up to
     # ~0.6 m off it around bins) and ends ~R away while the goal is farther than that
+    r = Config().local_costmap.plan_clip_radius_m
     goal = demo.plan(demo.num_steps - 1)[-1, :2]
     for i in range(0, demo.num_steps, 10):
         plan = demo.plan(i)
         assert np.hypot(*(plan[:, :2] - demo.pose[i, :2]).T).min() < 0.7
-        assert np.hypot(*(plan[0, :2] - demo.pose[i, :2])) <= 5.0
-        if np.hypot(*(goal - demo.pose[i, :2])) > 5.5:
-            assert np.hypot(*(plan[-1, :2] - demo.pose[i, :2])) == pytest.approx(5.0, abs=0.06)
+        assert np.hypot(*(plan[0, :2] - demo.pose[i, :2])) <= r
+        if np.hypot(*(goal - demo.pose[i, :2])) > r + 0.5:
+            assert np.hypot(*(plan[-1, :2] - demo.pose[i, :2])) == pytest.approx(r, abs=0.06)
     # the local goal lies on the path about 1 m ahead, mostly in front of the robot
     assert np.median(demo.local_goal[:, 0]) > 0.8
     away = np.hypot(*(goal[None, :] - demo.pose[:, :2]).T) > 1.2
