@@ -766,15 +766,52 @@ def _plan_one(
 ) -> None:
     """TrajectoryPlannerModel.plan for one step and one parameter set: the command into `out`,
     and (with `full`) the trajectories and points evaluated into `stats`."""
+    info = np.empty(2)
+    _plan_core(sf, si, pf, pi, fp, dist, costs, pg, full, out, stats, False, False, False, info)
+
+
+# what `_plan_core` reports in info[0]: which part of the cycle chose the command
+PHASE_NONE = 0  #: no plan (transformed and pruned plan empty): nothing ran, command 0
+PHASE_FORWARD = 1  #: phase F (info[1]: its cost)
+PHASE_ROTATE = 2  #: phase R
+PHASE_BACKUP = 3  #: phase B (info[1]: the backup's cost, −2 = failure, −1 already replaced by 1)
+PHASE_GOAL = 4  #: goal handling (§8): findBestPath was not run here
+
+
+@_jit
+def _plan_core(
+    sf: np.ndarray,
+    si: np.ndarray,
+    pf: np.ndarray,
+    pi: np.ndarray,
+    fp: np.ndarray,
+    dist: np.ndarray,
+    costs: np.ndarray,
+    pg: np.ndarray,
+    full: bool,
+    out: np.ndarray,
+    stats: np.ndarray,
+    escaping: bool,
+    bar_negative: bool,
+    bar_positive: bool,
+    info: np.ndarray,
+) -> None:
+    """`_plan_one` with TrajectoryPlanner's persistent state as inputs (spec §7): `escaping`
+    skips phase F; `bar_negative` (ROS's stuck_left) and `bar_positive` (stuck_right) forbid
+    phase R's samples of that sign. Which phase chose the command goes to info[0] (PHASE_*),
+    its cost to info[1]. With all three False this is `_plan_one` exactly."""
     out[0] = 0.0
     out[1] = 0.0
     out[2] = 0.0
     stats[0] = 0
     stats[1] = 0
+    info[0] = PHASE_NONE
+    info[1] = -1.0
     if si[_HAS_PLAN] == 0:
         return
     size_x, size_y = si[_SIZE_X], si[_SIZE_Y]
     if sf[_GOAL_RAW] <= pf[_XYTOL]:
+        info[0] = PHASE_GOAL
         _at_goal(sf, size_x, size_y, pf, fp, dist, costs, pg, full, out, stats)
         return
     impossible = size_x * size_y
@@ -844,6 +881,10 @@ def _plan_one(
     best_vx = 0.0
     best_vth = 0.0
     nf = nvx * nth
+    if escaping:  # "if we're performing an escape we won't allow moving forward"
+        nvx = 0
+        nf = 0
+    phase = PHASE_NONE
     if full:  # every sample to its first failing point, in ROS's order
         best = -1
         for ci in range(nf):
@@ -860,6 +901,7 @@ def _plan_one(
                 cost = pdist * float(pd) + float(gd) * gdist + occs * float(occ)
                 if cost >= 0 and (cost < best_cost or best_cost < 0):
                     best, best_cost, best_vx, best_vth = ci, cost, sx, sth
+                    phase = PHASE_FORWARD
         heading_dist = np.inf
         for r in range(nth):
             raw, lim = raws[r], lims[r]
@@ -877,6 +919,8 @@ def _plan_one(
                 continue
             if not (raw > dth or raw < -dth):
                 continue
+            if (raw < 0 and bar_negative) or (raw > 0 and bar_positive):
+                continue
             wx = ex + pf[_LOOK] * math.cos(eth)
             wy = ey + pf[_LOOK] * math.sin(eth)
             if wx < ox or wy < oy:
@@ -888,6 +932,7 @@ def _plan_one(
             ahead = float(pg[my, mx, 1])
             if ahead < heading_dist and raw != 0.0:
                 best_cost, best_vx, best_vth = cost, 0.0, lim
+                phase = PHASE_ROTATE
                 heading_dist = ahead
     else:
         # point 0 (the current pose) is every sample's first point: checked once. If it fails,
@@ -1123,6 +1168,7 @@ def _plan_one(
                     best_cost < 0 or cost < best_cost or (cost == best_cost and ci < best)
                 ):
                     best, best_cost, best_vx, best_vth = ci, cost, sx, sth
+                    phase = PHASE_FORWARD
         n_traj += nf
 
         # phase R: rotate in place toward the goal; ROS's tests in turn, each of which alone
@@ -1133,6 +1179,8 @@ def _plan_one(
             n_traj += 1
             if slot[r] < 0:  # |th| ≤ dth or th = 0
                 continue
+            if (raws[r] < 0 and bar_negative) or (raws[r] > 0 and bar_positive):
+                continue  # a stuck side (never taken, so it leaves heading_dist alone)
             q = nf + slot[r]
             if r_code[q] != 0:
                 continue
@@ -1166,6 +1214,7 @@ def _plan_one(
             cost = lb + occs * float(r_occ[q])
             if cost >= 0 and (cost <= best_cost or best_cost < 0):
                 best_cost, best_vx, best_vth = cost, 0.0, lims[r]
+                phase = PHASE_ROTATE
                 heading_dist = ahead
 
     # phase B: back up (always taken; a collision counts as cost 1)
@@ -1185,9 +1234,12 @@ def _plan_one(
         else:
             best_cost = float(code)
         best_vx, best_vth = esc, 0.0
+        phase = PHASE_BACKUP
     if full:
         stats[0] = n_traj
         stats[1] = n_pts
+    info[0] = phase
+    info[1] = best_cost
     if best_cost < 0:
         return
     out[0] = best_vx
@@ -1449,3 +1501,52 @@ def replay_counts(
     """Every sample evaluated as ROS's loop does (no lower-bound pruning): (P×N×3 commands,
     P×N×2 counts of trajectories and of points evaluated, up to each first failing point)."""
     return _run(steps, population_params, inflation_radii, cost_scaling_factor, True)
+
+
+# -- one step with TrajectoryPlanner's persistent state (the closed loop) --------------------------
+@dataclass(frozen=True)
+class CycleResult:
+    """One control cycle from `plan_cycle`: the command (vx, vy, ω; zero on failure), the phase
+    that chose it (PHASE_*) and its cost (negative: no valid trajectory)."""
+
+    cmd: tuple[float, float, float]
+    phase: int
+    cost: float
+
+
+def member_rows(params: dict[str, Any], inflation_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The packed parameter rows of one set for `plan_cycle`; `VagnError` for parameter features
+    the kernel does not handle (use the model then)."""
+    p = TpParams.from_params(params)
+    _check(p)
+    pf, pi = _member_rows(p, 0)
+    pf[_RADIUS] = float(inflation_radius)
+    pf[_CERT] = _CERT_MIN
+    return pf, pi
+
+
+def plan_cycle(
+    step: ReplayStep,
+    member: tuple[np.ndarray, np.ndarray],
+    inflation_radius: float,
+    cost_scaling_factor: float,
+    *,
+    escaping: bool = False,
+    stuck_left: bool = False,
+    stuck_right: bool = False,
+) -> CycleResult:
+    """One TrajectoryPlannerROS cycle on `step` with the planner's persistent flags as they stand
+    (spec §7): `escaping` skips phase F, `stuck_left` bars phase R's negative samples and
+    `stuck_right` its positive ones (ROS's naming). With the flags all False the command is
+    `replay_fast`'s. The caller keeps and updates the flags (`vagn.eval.closed_loop`)."""
+    sf, si, fp = _static(step)
+    costs, pg = _grids(step, inflation_radius, cost_scaling_factor)
+    dist = np.ascontiguousarray(step.window.distance_cells, dtype=np.float32)
+    out = np.zeros(3)
+    stats = np.zeros(2, dtype=np.int64)
+    info = np.zeros(2)
+    _plan_core(
+        sf, si, member[0], member[1], fp, dist, costs, pg, False, out, stats,
+        bool(escaping), bool(stuck_left), bool(stuck_right), info,
+    )  # fmt: skip
+    return CycleResult((float(out[0]), float(out[1]), float(out[2])), int(info[0]), float(info[1]))
