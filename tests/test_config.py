@@ -11,7 +11,7 @@ from vagn.errors import VagnError
 def test_the_shipped_config_is_the_defaults() -> None:
     loaded = Config.from_yaml(DEFAULT_CONFIG)
     assert {**loaded.to_dict(), "source": ""} == {**Config().to_dict(), "source": ""}
-    assert loaded.local_costmap.plan_clip_radius_m == 5.0
+    assert loaded.local_costmap.plan_clip_radius_m == 3.0  # half the 6 m window
     assert len(loaded.robot.footprint) == 4
 
 

@@ -408,6 +408,47 @@ def predict(
                           highlight=False)
 
 
+@app.command("export")
+def export_cmd(
+    library: Annotated[Path, typer.Option("--library", "-l", help="library YAML (vagn tune)")],
+    model: Annotated[Path, typer.Option("--model", "-m", help="model.pt (vagn train; its "
+                                        "model.onnx beside it)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the bundle directory to write")],
+    config: ConfigOpt = None,
+    inflation_layer: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option("--inflation-layer", help="the local costmap's inflation plugin name on "
+                     "the robot (default: config local_costmap.inflation_layer)"),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing bundle")] = False,
+) -> None:
+    """Write the robot bundle: model, library, ROS1 (and for dwa_local_planner, Nav2) parameter
+    files per context, the node's settings, a README and a manifest of sha256 hashes.
+
+    Example: vagn export --library runs/demo/library.yaml --model runs/demo/model_vg.pt --out bundle/
+    """
+    from vagn.runtime.bundle import export_bundle
+
+    cfg = Config.from_yaml(config).with_overrides(
+        local_costmap={"inflation_layer": inflation_layer})
+    result = export_bundle(library, model, out, cfg, force=force)
+    out_console.print(result.summary(), highlight=False, markup=False)
+
+
+@app.command("bundle-check")
+def bundle_check(
+    bundle: Annotated[Path, typer.Argument(help="a bundle directory (vagn export)")],
+) -> None:
+    """Verify a bundle: every file's sha256, the formats of its files, and that the model's
+    contexts are the library's.
+
+    Example: vagn bundle-check bundle/
+    """
+    from vagn.runtime.bundle import check_bundle
+
+    out_console.print(check_bundle(bundle).summary(), highlight=False, markup=False)
+
+
 def main() -> None:
     """Entry point: click handles usage errors (exit 2) and --help; vagn's own bad-input errors
     print one line and exit 2."""

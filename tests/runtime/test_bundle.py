@@ -1,0 +1,348 @@
+"""`vagn export` and `vagn bundle-check`: the bundle's files, clamping, hashes, tampering."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.conftest import run_vagn
+from tests.runtime.conftest import make_library
+from vagn.config import Config
+from vagn.errors import VagnError
+from vagn.planners.params import INFLATION, space_for
+from vagn.runtime import bundle as bundle_mod
+from vagn.runtime.bundle import check_bundle, export_bundle, load_bundle
+from vagn.runtime.library_file import load_library
+from vagn.runtime.ros_params import inflation_table, planner_table
+from vagn.tune.library import Library
+
+CONTEXTS = ["GO", "CO", "GH", "CN"]  # the small demo's, as the V model knows them
+
+
+@pytest.fixture
+def tp_library(tmp_path: Path) -> Path:
+    make_library(tmp_path / "library.yaml", "trajectory_planner", CONTEXTS)
+    return tmp_path / "library.yaml"
+
+
+@pytest.fixture
+def dwa_library(tmp_path: Path) -> Path:
+    make_library(tmp_path / "library_dwa.yaml", "dwa_local_planner", CONTEXTS)
+    return tmp_path / "library_dwa.yaml"
+
+
+def _yaml(path: Path) -> dict:
+    data = yaml.safe_load(path.read_text())
+    assert isinstance(data, dict), path
+    return data
+
+
+def test_a_trajectory_planner_bundle(tp_library: Path, v_model: Path, tmp_path: Path) -> None:
+    config = Config().with_overrides(local_costmap={"inflation_layer": "inflation_layer"})
+    result = export_bundle(tp_library, v_model, tmp_path / "bundle", config)
+    out = result.out
+    assert result.contexts == CONTEXTS and not result.clamped and not result.nav2
+    for rel in ("manifest.json", "README.md", "runtime.yaml", "library.yaml", "model.onnx",
+                "model.pt", "ros1/base.yaml", "ros1/default.yaml",
+                "python/vagn/runtime/ros1_node.py", "python/vagn/errors.py"):
+        assert (out / rel).is_file(), rel
+    assert not (out / "nav2").exists()
+    lib = Library.load(tp_library)
+    for ctx in [None, *CONTEXTS]:
+        rel = "ros1/default.yaml" if ctx is None else f"ros1/contexts/{ctx}.yaml"
+        doc = _yaml(out / rel)
+        assert set(doc) == {"TrajectoryPlannerROS", "local_costmap"}
+        assert set(doc["local_costmap"]) == {"inflation_layer"}  # the config's name
+        values = lib.values(ctx)
+        planner = doc["TrajectoryPlannerROS"]
+        assert planner == lib.space.planner_params(values)
+        assert planner["min_vel_theta"] == -planner["max_vel_theta"]
+        assert isinstance(planner["vx_samples"], int)
+        assert set(planner) <= set(planner_table("trajectory_planner"))
+        assert doc["local_costmap"]["inflation_layer"] == {
+            "inflation_radius": values["inflation_radius"]}
+    base = _yaml(out / "ros1/base.yaml")
+    assert base["controller_frequency"] == 20.0 and base["TrajectoryPlannerROS"]["dwa"] is True
+    assert base["local_costmap"]["inflation_layer"]["cost_scaling_factor"] == 10.0
+    runtime = _yaml(out / "runtime.yaml")
+    assert runtime["servers"] == {"planner": "/move_base/TrajectoryPlannerROS",
+                                  "inflation": "/move_base/local_costmap/inflation_layer"}
+    assert runtime["policy"]["rate_hz"] == 5.0 and runtime["modality"] == "v"
+    readme = (out / "README.md").read_text()
+    assert "no faithful counterpart" in readme and "Nothing: every value" in readme
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["contexts"] == CONTEXTS and manifest["namespace"] == "TrajectoryPlannerROS"
+    assert set(manifest["files"]) == {
+        str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()} - {"manifest.json"}
+    report = check_bundle(out)
+    assert report.models == ["model.onnx", "model.pt"] and report.contexts == CONTEXTS
+    loaded = load_bundle(out)
+    assert loaded.sets["GO"].planner == _yaml(out / "ros1/contexts/GO.yaml")[
+        "TrajectoryPlannerROS"]
+
+
+def test_a_dwa_bundle_has_nav2_files_mapped_as_the_spec_says(dwa_library: Path, v_model: Path,
+                                                             tmp_path: Path) -> None:
+    result = export_bundle(dwa_library, v_model, tmp_path / "bundle", Config())
+    out = result.out
+    assert result.nav2
+    lib = Library.load(dwa_library)
+    base = _yaml(out / "ros1/base.yaml")["DWAPlannerROS"]
+    for ctx in [None, *CONTEXTS]:
+        values = lib.values(ctx)
+        sub = "default.yaml" if ctx is None else f"contexts/{ctx}.yaml"
+        ros1 = _yaml(out / "ros1" / sub)
+        assert ros1["DWAPlannerROS"]["vth_samples"] == values["vth_samples"]
+        assert ros1["DWAPlannerROS"]["max_vel_trans"] == values["max_vel_x"]
+        assert ros1["local_costmap"]["inflater_layer"]["inflation_radius"] == values[
+            "inflation_radius"]
+        nav2 = _yaml(out / "nav2" / sub)
+        follow = nav2["controller_server"]["ros__parameters"]["FollowPath"]
+        assert follow["plugin"] == "dwb_core::DWBLocalPlanner"
+        assert follow["max_vel_x"] == values["max_vel_x"]
+        assert follow["max_speed_xy"] == values["max_vel_x"]
+        assert follow["vtheta_samples"] == values["vth_samples"] and "vth_samples" not in follow
+        assert follow["PathDist.scale"] == follow["PathAlign.scale"] == pytest.approx(
+            2 * values["path_distance_bias"])
+        assert follow["GoalDist.scale"] == follow["GoalAlign.scale"] == pytest.approx(
+            2 * values["goal_distance_bias"])
+        assert follow["BaseObstacle.scale"] == pytest.approx(values["occdist_scale"])
+        assert follow["acc_lim_x"] == base["acc_lim_x"] == 10.0
+        assert follow["decel_lim_x"] == -10.0 and follow["decel_lim_theta"] == -20.0
+        assert follow["linear_granularity"] == base["sim_granularity"]
+        assert follow["angular_granularity"] == base["angular_sim_granularity"]
+        assert follow["min_speed_theta"] == 0.4  # DWAPlanner's default: the library fixes none
+        assert follow["trajectory_generator_name"] == "dwb_plugins::LimitedAccelGenerator"
+        params = nav2["controller_server"]["ros__parameters"]
+        assert params["controller_frequency"] == 20.0
+        layers = nav2["local_costmap"]["local_costmap"]["ros__parameters"]
+        assert layers == {"inflation_layer": {"cost_scaling_factor": 10.0,
+                                              "inflation_radius": values["inflation_radius"]}}
+    assert "nav2/*.yaml" in (out / "README.md").read_text()
+    check_bundle(out)
+
+
+def test_values_beyond_the_robot_limits_are_clamped_and_listed(tp_library: Path, v_model: Path,
+                                                               tmp_path: Path) -> None:
+    data = _yaml(tp_library)
+    data["contexts"]["GH"]["parameters"]["occdist_scale"] = 7.5  # beyond BaseLocalPlanner's 5
+    (tmp_path / "edited.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    config = Config().with_overrides(robot={"max_vel_x_mps": 0.9, "max_vel_theta_radps": 1.5})
+    result = export_bundle(tmp_path / "edited.yaml", v_model, tmp_path / "bundle", config)
+    lib = load_library(tmp_path / "edited.yaml")
+    expected = {(c, "max_vel_x") for c in [*CONTEXTS, "default set"]
+                if lib.values(None if c == "default set" else c)["max_vel_x"] > 0.9}
+    expected |= {(c, "max_vel_theta") for c in [*CONTEXTS, "default set"]
+                 if lib.values(None if c == "default set" else c)["max_vel_theta"] > 1.5}
+    expected |= {("GH", "occdist_scale")}
+    assert {(c.set, c.parameter) for c in result.clamped} == expected
+    assert len(expected) >= 4
+    for c in result.clamped:
+        doc = _yaml(result.out / ("ros1/default.yaml" if c.set == "default set"
+                                  else f"ros1/contexts/{c.set}.yaml"))["TrajectoryPlannerROS"]
+        assert doc[c.parameter] == c.clamped_to
+        if c.parameter == "max_vel_theta":
+            assert doc["min_vel_theta"] == -c.clamped_to
+    gh = next(c for c in result.clamped if c.parameter == "occdist_scale")
+    assert gh.clamped_to == 5.0 and "TrajectoryPlannerROS range" in gh.limit
+    manifest = json.loads((result.out / "manifest.json").read_text())
+    assert len(manifest["clamped"]) == len(expected)
+    readme = (result.out / "README.md").read_text()
+    assert all(c.describe() in readme for c in result.clamped)
+    assert "clamped" in result.summary()
+
+
+def _edit_yaml(path: Path) -> None:
+    doc = _yaml(path)
+    doc["TrajectoryPlannerROS"]["max_vel_x"] = 1.9
+    path.write_text(yaml.safe_dump(doc))
+
+
+@pytest.mark.parametrize(
+    ("tamper", "message"),
+    [
+        (lambda b: _edit_yaml(b / "ros1/contexts/GO.yaml"), "GO.yaml: sha256 differs"),
+        (lambda b: (b / "model.onnx").write_bytes((b / "model.onnx").read_bytes()[:-7]),
+         "model.onnx: sha256 differs"),
+        (lambda b: (b / "ros1/contexts/CN.yaml").unlink(), "CN.yaml: listed in the manifest"),
+        (lambda b: (b / "ros1/contexts/XX.yaml").write_text("{}\n"), "XX.yaml: not listed"),
+        (lambda b: (b / "manifest.json").write_text("{"), "not valid JSON"),
+    ],
+)
+def test_a_tampered_bundle_fails_the_check(tp_library: Path, v_model: Path, tmp_path: Path,
+                                           tamper, message: str) -> None:
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", Config()).out
+    (out / "python/vagn/__pycache__").mkdir()  # left by a run of the node: not a change
+    (out / "python/vagn/__pycache__/errors.cpython-38.pyc").write_bytes(b"x")
+    check_bundle(out)
+    tamper(out)
+    with pytest.raises(VagnError, match=message):
+        check_bundle(out)
+    with pytest.raises(VagnError, match=message):
+        load_bundle(out)  # the node refuses it too
+
+
+def _rehash(out: Path) -> None:
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["files"] = bundle_mod._hash_tree(out)
+    (out / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_the_check_reads_every_format_even_with_good_hashes(tp_library: Path, v_model: Path,
+                                                            vg_terrain_model: Path,
+                                                            tmp_path: Path) -> None:
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", Config()).out
+    saved = out.with_name("saved")
+    shutil.copytree(out, saved)
+
+    def fresh() -> Path:
+        shutil.rmtree(out)
+        shutil.copytree(saved, out)
+        return out
+
+    def other_model(b: Path) -> None:
+        for suffix in (".pt", ".onnx"):
+            shutil.copyfile(vg_terrain_model.with_suffix(suffix), b / f"model{suffix}")
+
+    cases = [
+        # the model's contexts are not the library's
+        (other_model, r"model.onnx: the model's contexts \(grass, cement\) are not the"),
+        (lambda b: (b / "library.yaml").write_text((b / "library.yaml").read_text().replace(
+            "GO:", "GX:")), "are not the library's contexts"),
+        # a name the planner's server does not know
+        (lambda b: (b / "ros1/contexts/GO.yaml").write_text((b / "ros1/contexts/GO.yaml")
+         .read_text().replace("vx_samples", "vx_sampels")), "unknown parameter 'vx_sampels'"),
+        # outside the server's range: the robot would clamp it, the bundle must not hold it
+        (lambda b: _edit_yaml_value(b / "ros1/default.yaml", "occdist_scale", 9.0), "outside"),
+        (lambda b: (b / "runtime.yaml").write_text("format_version: 1\n"), "runtime.yaml"),
+        (lambda b: (b / "ros1/base.yaml").write_text("a: [\n"), "not valid YAML"),
+    ]
+    for edit, message in cases:
+        b = fresh()
+        edit(b)
+        _rehash(b)
+        with pytest.raises(VagnError, match=message):
+            check_bundle(b)
+
+
+def _edit_yaml_value(path: Path, name: str, value: float) -> None:
+    doc = _yaml(path)
+    doc["TrajectoryPlannerROS"][name] = value
+    path.write_text(yaml.safe_dump(doc))
+
+
+def test_export_refuses_a_model_of_other_contexts(v_model: Path, tmp_path: Path) -> None:
+    make_library(tmp_path / "lib.yaml", "trajectory_planner", ["grass", "cement"])
+    with pytest.raises(VagnError, match="not the library's"):
+        export_bundle(tmp_path / "lib.yaml", v_model, tmp_path / "bundle", Config())
+    assert not (tmp_path / "bundle").exists()
+    make_library(tmp_path / "lib2.yaml", "trajectory_planner", CONTEXTS)
+    (tmp_path / "model.pt").write_bytes(v_model.read_bytes())  # no model.onnx beside it
+    with pytest.raises(VagnError, match="model.onnx not found"):
+        export_bundle(tmp_path / "lib2.yaml", tmp_path / "model.pt", tmp_path / "bundle",
+                      Config())
+    export_bundle(tmp_path / "lib2.yaml", v_model, tmp_path / "bundle", Config())
+    with pytest.raises(VagnError, match="--force"):
+        export_bundle(tmp_path / "lib2.yaml", v_model, tmp_path / "bundle", Config())
+    export_bundle(tmp_path / "lib2.yaml", v_model, tmp_path / "bundle", Config(), force=True)
+
+
+@pytest.mark.parametrize("planner", ["trajectory_planner", "dwa_local_planner"])
+def test_the_runtime_reader_agrees_with_vagn_tune(tmp_path: Path, planner: str) -> None:
+    written = make_library(tmp_path / "lib.yaml", planner, CONTEXTS, layer="inflater")
+    data = _yaml(tmp_path / "lib.yaml")
+    data["contexts"]["CN"]["fallback"] = True
+    (tmp_path / "lib.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    ours, theirs = load_library(tmp_path / "lib.yaml"), Library.load(tmp_path / "lib.yaml")
+    assert ours.planner == theirs.planner and tuple(ours.names) == theirs.names
+    assert ours.inflation_layer == theirs.inflation_layer == "inflater"
+    assert list(ours.contexts) == list(theirs.contexts) == CONTEXTS
+    assert ours.fallback == {c: e.fallback for c, e in theirs.contexts.items()}
+    assert ours.fixed == theirs.fixed == written.fixed
+    space = theirs.space
+    for ctx in [None, *CONTEXTS]:
+        values = ours.values(ctx)
+        assert values == theirs.values(ctx)
+        assert {k: type(v) for k, v in values.items()} == {
+            k: type(v) for k, v in theirs.values(ctx).items()}
+        assert ours.planner_values(values) == space.planner_params(values)
+        assert ours.inflation_values(values) == space.inflation_params(values)
+    for edit, message in [(lambda d: d["default"].update(vx_samples=4.5), "integer"),
+                          (lambda d: d["default"].pop("occdist_scale"), "exactly"),
+                          (lambda d: d.update(planner="teb"), "unknown planner"),
+                          (lambda d: d.update(format_version=2), "format_version"),
+                          (lambda d: d["parameters"].append("speed"), "unknown")]:
+        bad = _yaml(tmp_path / "lib.yaml")
+        edit(bad)
+        (tmp_path / "bad.yaml").write_text(yaml.safe_dump(bad))
+        with pytest.raises(VagnError, match=message):
+            load_library(tmp_path / "bad.yaml")
+        with pytest.raises(VagnError, match=message):
+            Library.load(tmp_path / "bad.yaml")
+
+
+@pytest.mark.parametrize("planner", ["trajectory_planner", "dwa_local_planner"])
+def test_the_server_descriptions_cover_the_tuning_spaces(planner: str) -> None:
+    """Every tuned parameter is a dynamic_reconfigure parameter of the server it goes to, of
+    the same kind, and the tuning's idea of ROS's range is the server's."""
+    cfg, inflation = planner_table(planner), inflation_table()
+    for p in space_for(planner).parameters:
+        desc = inflation[p.name] if p.location == INFLATION else cfg[p.name]
+        assert desc.type == ("int" if p.integer else "double"), p.name
+        assert desc.default == p.ros_default, p.name
+        lo, hi = p.ros_range
+        assert desc.min <= lo and hi <= desc.max, p.name  # the box stays inside the server's
+        if planner == "trajectory_planner":
+            assert (desc.min, desc.max) == (lo, hi), p.name
+
+
+def test_the_cli_exports_and_checks(tp_library: Path, v_model: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bundle"
+    done = run_vagn("export", "--library", tp_library, "--model", v_model, "--out", out,
+                    "--inflation-layer", "inflater")
+    assert done.returncode == 0, done.stderr
+    assert (out / "ros1/default.yaml").is_file()
+    assert "inflater" in _yaml(out / "ros1/default.yaml")["local_costmap"]
+    assert run_vagn("bundle-check", out).returncode == 0
+    _edit_yaml(out / "ros1/default.yaml")
+    bad = run_vagn("bundle-check", out)
+    assert bad.returncode == 2 and "default.yaml" in bad.stderr
+    assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) <= 2
+    again = run_vagn("export", "--library", tp_library, "--model", v_model, "--out", out)
+    assert again.returncode == 2 and "--force" in again.stderr
+
+
+def _python38() -> str | None:
+    found = shutil.which("python3.8")
+    candidates = ([found] if found else []) + sorted(
+        glob.glob(os.path.expanduser("~/.pyenv/versions/3.8*/bin/python3.8")))
+    for c in candidates:
+        try:
+            if subprocess.run([c, "-c", "import sys; assert sys.version_info[:2] == (3, 8)"],
+                              capture_output=True, timeout=30).returncode == 0:
+                return c
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+    return None
+
+
+def test_the_bundled_code_compiles_under_python_3_8(tp_library: Path, v_model: Path,
+                                                    tmp_path: Path) -> None:
+    """The code the robot runs (the bundle's python/) is Python 3.8 (vermin checks the
+    library calls in make lint; this compiles it with a real 3.8 where one is installed)."""
+    python = _python38()
+    if python is None:
+        pytest.skip("no Python 3.8 interpreter here (vermin in `make lint` checks 3.8)")
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", Config()).out
+    files = sorted(str(p) for p in (out / "python").rglob("*.py"))
+    assert len(files) >= 9
+    done = subprocess.run([python, "-m", "py_compile", *files], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
