@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DEMO   := runs/demo
 
-.PHONY: venv test test-fast lint bench demo clean
+.PHONY: venv ros1 test test-fast lint bench demo clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,11 +14,14 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-test: venv  ## the whole suite, slow end-to-end tests included (what CI runs)
+test: venv ros1  ## the whole suite, slow end-to-end tests included (what CI runs)
 	$(BIN)/python -m pytest -q
 
-test-fast: venv  ## skip the slow end-to-end tests
+test-fast: venv ros1  ## skip the slow end-to-end tests
 	$(BIN)/python -m pytest -q -m "not slow"
+
+ros1:  ## Debian's ROS1 and .venv/ros1 for the robot-node tests (root; quick when installed)
+	bash scripts/install-ros1.sh
 
 lint: venv
 	$(BIN)/ruff check src tests benchmarks
@@ -28,16 +31,10 @@ lint: venv
 bench: venv
 	@for script in benchmarks/bench_*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
 
-demo: venv  ## the pipeline on the built-in course (the stages land issue by issue)
-	mkdir -p $(DEMO)
-	test -e $(DEMO)/demo.bag || $(BIN)/vagn simulate --out $(DEMO)/demo.bag --seed 0 --plot
-	$(BIN)/vagn info $(DEMO)/demo.bag
-	$(BIN)/vagn ingest $(DEMO)/demo.bag --out $(DEMO)/demo --force
-	$(BIN)/vagn info $(DEMO)/demo
-	$(BIN)/vagn segment $(DEMO)/demo --manual $(DEMO)/segments.yaml
-	$(BIN)/vagn tune $(DEMO)/demo --out $(DEMO)/library.yaml --workers 2 --seed 0
-	@echo "demo: $(DEMO)/demo.bag (ground truth $(DEMO)/segments.yaml, picture $(DEMO)/demo.png),"
-	@echo "      the demo $(DEMO)/demo/ and its segments, the library $(DEMO)/library.yaml"
+demo: venv  ## the whole pipeline on the built-in course into runs/demo/ (configs/pipeline.yaml)
+	$(BIN)/vagn pipeline configs/pipeline.yaml
+	@echo "demo: the report is $(DEMO)/report/tables.md (metrics.json, metrics.csv, plots);"
+	@echo "      the robot bundle $(DEMO)/bundle/ (vagn bundle-check $(DEMO)/bundle)"
 
 clean:
 	rm -rf runs .pytest_cache .mypy_cache .ruff_cache

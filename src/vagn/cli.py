@@ -449,6 +449,83 @@ def bundle_check(
     out_console.print(check_bundle(bundle).summary(), highlight=False, markup=False)
 
 
+@app.command()
+def evaluate(
+    demo: Annotated[Path, typer.Argument(help="the demo the library was tuned on")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the report directory to write")],
+    bundle_vg: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-vg", help="bundle of the VG predictor (VAGN-VG, VAGN-oracle)"),
+    ] = None,
+    bundle_v: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-v", help="bundle of the V predictor (VAGN-V)"),
+    ] = None,
+    single_theta: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--single-theta", help="library with one set over the whole demo"),
+    ] = None,
+    course: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--course", help="course YAML (default: the built-in course)"),
+    ] = None,
+    demonstrator_seed: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option("--demonstrator-seed", help="compare against the simulator's "
+                     "demonstrator on --course (another course than the demo's)"),
+    ] = None,
+    trials: Annotated[int, typer.Option("--trials", help="trials per method")] = 10,
+    methods: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option("--methods", help="comma-separated subset (default: all eight)"),
+    ] = None,
+    workers: Annotated[int, typer.Option("--workers", "-j")] = 1,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    config: ConfigOpt = None,
+) -> None:
+    """Closed-loop evaluation of every method in the simulator: metrics, Tables I–III, plots.
+
+    Example: vagn evaluate runs/demo/demo --bundle-vg runs/demo/bundle --bundle-v
+    runs/demo/bundle-v --single-theta runs/demo/library_single.yaml --out runs/demo/report
+    """
+    from vagn.eval.core import evaluate as run_evaluate
+    from vagn.eval.methods import METHODS
+
+    chosen = tuple(x.strip() for x in methods.split(",")) if methods else METHODS
+    with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(),
+                  console=err_console, disable=not err_console.is_terminal) as bar:
+        tasks: dict[str, Any] = {}
+
+        def report(method: str, done: int, total: int) -> None:
+            if method not in tasks:
+                tasks[method] = bar.add_task(method, total=total)
+            bar.update(tasks[method], completed=done)
+
+        result = run_evaluate(demo, out, Config.from_yaml(config), bundle_v=bundle_v,
+                              bundle_vg=bundle_vg, single_theta=single_theta, course=course,
+                              trials=trials, seed=seed, workers=workers, methods=chosen,
+                              progress=report, demonstrator_seed=demonstrator_seed)
+    out_console.print((out / "tables.md").read_text(), highlight=False, markup=False)
+    out_console.print(f"report: {result.out} ({result.wall_s:.0f} s)", highlight=False)
+
+
+@app.command()
+def pipeline(
+    pipeline_file: Annotated[Path, typer.Argument(help="pipeline YAML, e.g. configs/pipeline.yaml")],
+) -> None:
+    """Run simulate → ingest → segment → tune → train → export → evaluate into one directory,
+    skipping stages whose inputs have not changed.
+
+    Example: vagn pipeline configs/pipeline.yaml
+    """
+    from vagn.pipeline import run_pipeline
+
+    result = run_pipeline(pipeline_file, log=lambda line: err_console.print(line,
+                                                                               highlight=False))
+    out_console.print(f"report: {result.report}/tables.md (and metrics.json, plots); bundle: "
+                      f"{result.bundle}", highlight=False)
+
+
 def main() -> None:
     """Entry point: click handles usage errors (exit 2) and --help; vagn's own bad-input errors
     print one line and exit 2."""

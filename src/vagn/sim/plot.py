@@ -14,6 +14,7 @@ import secrets
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -64,42 +65,7 @@ def plot_course(
     ax = fig.add_subplot()
     handles: list[Patch | Line2D] = []
 
-    grid, (gx, gy) = course.terrain_raster(RASTER_M)
-    palette = np.array([_rgb(TERRAIN_COLOURS[t]) for t in TERRAIN_TYPES])
-    ny, nx = grid.shape
-    ax.imshow(palette[grid], origin="lower", interpolation="nearest", zorder=0,
-              extent=(gx, gx + nx * RASTER_M, gy, gy + ny * RASTER_M))
-    present = sorted(set(np.unique(grid).tolist()))
-    handles += [Patch(facecolor=TERRAIN_COLOURS[TERRAIN_TYPES[i]], label=TERRAIN_TYPES[i])
-                for i in present]
-
-    for region in course.context_regions:
-        poly = np.asarray(region.polygon)
-        ax.add_patch(Polygon(poly, closed=True, fill=False, linestyle="--", linewidth=1.0,
-                             edgecolor="#4a2a6a", zorder=2))
-        # The vertex mean sits inside the convex regions courses use; good enough for a label.
-        cx, cy = poly.mean(axis=0)
-        ax.text(cx, cy, region.value, ha="center", va="center", fontsize=9, color="#4a2a6a",
-                zorder=6, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.6,
-                                "lw": 0})
-    if course.context_regions:
-        handles.append(Line2D([], [], color="#4a2a6a", linestyle="--", label="context region"))
-
-    for wall in course.walls:
-        pts = np.asarray(wall)
-        ax.plot(pts[:, 0], pts[:, 1], color=WALL_COLOUR, linewidth=3.0,
-                solid_capstyle="round", zorder=4)
-    if course.walls:
-        handles.append(Line2D([], [], color=WALL_COLOUR, linewidth=3.0, label="wall"))
-
-    for (bx, by, br), hostile in zip(course.circles, course.hostile):
-        ax.add_patch(Circle((bx, by), br, facecolor=BIN_COLOURS[bool(hostile)],
-                            edgecolor="black", linewidth=0.6, zorder=5))
-    for hostile, label in ((True, "hostile bin"), (False, "nonhostile bin")):
-        if np.any(course.hostile == hostile):
-            handles.append(Line2D([], [], marker="o", linestyle="none", markersize=8,
-                                  markerfacecolor=BIN_COLOURS[hostile],
-                                  markeredgecolor="black", label=label))
+    handles += draw_course(ax, course)
 
     if plan is not None:
         (line,) = ax.plot(plan[:, 0], plan[:, 1], color="#1f1f7a", linestyle="--",
@@ -141,6 +107,50 @@ def plot_course(
     fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
                fontsize=8, frameon=False)
     return _save_atomically(fig, Path(out_png))
+
+
+def draw_course(ax: Axes, course: Course) -> list[Patch | Line2D]:
+    """Draw the course's terrain, context regions, walls and bins on `ax` (map frame, metres);
+    returns the legend handles. Shared by `plot_course` and the evaluation's figures."""
+    handles: list[Patch | Line2D] = []
+    grid, (gx, gy) = course.terrain_raster(RASTER_M)
+    palette = np.array([_rgb(TERRAIN_COLOURS[t]) for t in TERRAIN_TYPES])
+    ny, nx = grid.shape
+    ax.imshow(palette[grid], origin="lower", interpolation="nearest", zorder=0,
+              extent=(gx, gx + nx * RASTER_M, gy, gy + ny * RASTER_M))
+    present = sorted(set(np.unique(grid).tolist()))
+    handles += [Patch(facecolor=TERRAIN_COLOURS[TERRAIN_TYPES[i]], label=TERRAIN_TYPES[i])
+                for i in present]
+
+    for region in course.context_regions:
+        poly = np.asarray(region.polygon)
+        ax.add_patch(Polygon(poly, closed=True, fill=False, linestyle="--", linewidth=1.0,
+                             edgecolor="#4a2a6a", zorder=2))
+        # The vertex mean sits inside the convex regions courses use; good enough for a label.
+        cx, cy = poly.mean(axis=0)
+        ax.text(cx, cy, region.value, ha="center", va="center", fontsize=9, color="#4a2a6a",
+                zorder=6, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.6,
+                                "lw": 0})
+    if course.context_regions:
+        handles.append(Line2D([], [], color="#4a2a6a", linestyle="--", label="context region"))
+
+    for wall in course.walls:
+        pts = np.asarray(wall)
+        ax.plot(pts[:, 0], pts[:, 1], color=WALL_COLOUR, linewidth=3.0,
+                solid_capstyle="round", zorder=4)
+    if course.walls:
+        handles.append(Line2D([], [], color=WALL_COLOUR, linewidth=3.0, label="wall"))
+
+    for (bx, by, br), hostile in zip(course.circles, course.hostile):
+        ax.add_patch(Circle((bx, by), br, facecolor=BIN_COLOURS[bool(hostile)],
+                            edgecolor="black", linewidth=0.6, zorder=5))
+    for hostile, label in ((True, "hostile bin"), (False, "nonhostile bin")):
+        if np.any(course.hostile == hostile):
+            handles.append(Line2D([], [], marker="o", linestyle="none", markersize=8,
+                                  markerfacecolor=BIN_COLOURS[hostile],
+                                  markeredgecolor="black", label=label))
+
+    return handles
 
 
 def _points(value: np.ndarray | None, name: str) -> np.ndarray | None:

@@ -1,0 +1,187 @@
+"""`vagn evaluate`: every method of the paper, N closed-loop trials each, into a report.
+
+Inputs are the artifacts the pipeline made: the demo (the demonstration the metrics compare
+against and the end-to-end baselines clone), the exported bundles of the V and VG predictors,
+and the single-θ library. On the demo's own course the demonstration is the demo itself; on
+another course (generalisation, the paper's future work) the simulator's demonstrator drives
+that course with the same seed, and the same trained artifacts are evaluated there.
+
+Trials of all methods share their seeds (sensor noise, lighting, start jitter), run in
+`workers` spawned processes (numba's threads do not survive fork), and give the same report for
+the same seed whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from vagn.atomic import replace_path, temporary_sibling
+from vagn.config import Config
+from vagn.errors import VagnError
+from vagn.eval import methods as m
+from vagn.eval.baselines import E2E_METHODS, EndToEndPolicy, train_end_to_end
+from vagn.eval.closed_loop import (
+    Trial,
+    default_time_limit_s,
+    demonstration_trial,
+    run_trial,
+    trial_from_demo,
+)
+from vagn.eval.metrics import MethodSummary, TrialMetrics, summarize_all, trial_metrics
+from vagn.ingest import Demo
+from vagn.runtime.bundle import load_bundle
+from vagn.sim.course import COURSES_DIR, Course
+from vagn.tune.library import Library
+
+START_JITTER_M = 0.05
+START_JITTER_RAD = 0.05
+STALL_TIMEOUT_S = 15.0  # a robot that has not moved 5 cm for this long is given up on
+
+Progress = Callable[[str, int, int], None]  # method, trials done, trials
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    out: Path
+    course: str
+    summaries: dict[str, MethodSummary]
+    metrics: list[TrialMetrics]
+    demonstration: Trial
+    wall_s: float
+
+
+def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None,
+             bundle_vg: Path | None, single_theta: Path | None, course: Path | None = None,
+             trials: int = 10, seed: int = 0, workers: int = 1,
+             methods: Sequence[str] = m.METHODS, baselines_dir: Path | None = None,
+             e2e_epochs: int | None = None, progress: Progress | None = None,
+             demonstrator_seed: int | None = None) -> EvaluationResult:
+    """Run `trials` trials of every method in `methods` and write the report into `out`.
+
+    The demonstration compared against is the demo (recorded on `course`), or, with
+    `demonstrator_seed`, the simulator's demonstrator on `course` (another course than the
+    demo's: generalisation)."""
+    started = time.perf_counter()
+    unknown = [x for x in methods if x not in m.METHODS]
+    if unknown:
+        raise VagnError(f"unknown method '{unknown[0]}' (known: {', '.join(m.METHODS)})")
+    if trials < 1 or workers < 1:
+        raise VagnError("--trials and --workers must be ≥ 1")
+    demo = Demo.load(demo_dir)
+    the_course = Course.from_yaml(course or COURSES_DIR / "jackal_course.yaml")
+    demonstration = (trial_from_demo(demo, the_course) if demonstrator_seed is None
+                     else demonstration_trial(the_course, config, demonstrator_seed))
+    controllers = _controllers(methods, config, the_course, demo_dir, bundle_v, bundle_vg,
+                               single_theta, baselines_dir or out.parent / "baselines", seed,
+                               e2e_epochs)
+    limit = default_time_limit_s(demonstration)
+    tasks = [(name, ctrl, the_course, config, seed * 1000 + i, limit)
+             for name, ctrl in controllers.items() for i in range(trials)]
+    done: dict[str, int] = {}
+    results: list[Trial] = []
+    for trial in _run(tasks, workers):
+        results.append(trial)
+        done[trial.method] = done.get(trial.method, 0) + 1
+        if progress is not None:
+            progress(trial.method, done[trial.method], trials)
+    results.sort(key=lambda t: (list(controllers).index(t.method), t.seed))
+    footprint = np.asarray(config.robot.footprint)
+    metrics = [trial_metrics(t, demonstration, the_course, footprint) for t in results]
+    summaries = summarize_all(metrics)
+    result = EvaluationResult(out, the_course.name, summaries, metrics, demonstration,
+                              time.perf_counter() - started)
+    from vagn.eval.report import write_report
+
+    tmp = temporary_sibling(out, directory=True)
+    try:
+        write_report(tmp, result, results, the_course, config, trials)
+        replace_path(tmp, out)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return result
+
+
+def _controllers(methods: Sequence[str], config: Config, course: Course, demo_dir: Path,
+                 bundle_v: Path | None, bundle_vg: Path | None, single_theta: Path | None,
+                 baselines_dir: Path, seed: int, e2e_epochs: int | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    bundles = {}
+    for name, path in (("VAGN-V", bundle_v), ("VAGN-VG", bundle_vg)):
+        if path is not None:
+            bundles[name] = load_bundle(path)
+    for name in methods:
+        if name == "DWA":
+            out[name] = m.dwa(config)
+        elif name in E2E_METHODS:
+            out[name] = m.EndToEndController(
+                _baseline(name, demo_dir, config, baselines_dir, seed, e2e_epochs), config)
+        elif name in ("VAGN-V", "VAGN-VG"):
+            if name not in bundles:
+                raise VagnError(f"{name} needs its bundle (--bundle-{name[5:].lower()})")
+            b = bundles[name]
+            out[name] = m.vagn_controller(config, b, b.model_file(), name)
+        elif name == "VAGN-oracle":
+            either = bundles.get("VAGN-VG") or bundles.get("VAGN-V")
+            if either is None:
+                raise VagnError("VAGN-oracle needs a bundle (its library)")
+            out[name] = m.oracle(config, either, course)
+        elif name == "single-theta":
+            if single_theta is None:
+                raise VagnError("single-theta needs its library (--single-theta)")
+            lib = Library.load(single_theta)
+            (only,) = lib.contexts
+            out[name] = m.single_theta(config, lib.values(only))
+    return out
+
+
+def _baseline(method: str, demo_dir: Path, config: Config, cache: Path, seed: int,
+              epochs: int | None) -> EndToEndPolicy:
+    """Train (or load from `cache`, keyed by the demo's manifest, seed and epochs) a baseline."""
+    manifest = (Path(demo_dir) / "manifest.json").read_bytes()
+    import hashlib
+
+    key = hashlib.sha256(manifest + json.dumps([method, seed, epochs,
+                                                config.context.__repr__()]).encode()).hexdigest()
+    path = cache / f"{method}-{key[:16]}.pt"
+    if path.is_file():
+        policy = torch.load(path, weights_only=False)
+        assert isinstance(policy, EndToEndPolicy)
+        return policy
+    policy = train_end_to_end(method, demo_dir, config, seed=seed, epochs=epochs)
+    from vagn.atomic import write_with
+
+    write_with(path, lambda tmp: torch.save(policy, tmp))
+    return policy
+
+
+def _one(task: tuple[str, Any, Course, Config, int, float]) -> Trial:
+    name, controller, course, config, trial_seed, limit = task
+    return run_trial(course, config, controller, trial_seed, time_limit_s=limit,
+                     start_jitter_m=START_JITTER_M, start_jitter_rad=START_JITTER_RAD,
+                     method=name, stall_timeout_s=STALL_TIMEOUT_S)
+
+
+def _init_worker() -> None:
+    torch.set_num_threads(1)
+
+
+def _run(tasks: list[tuple[str, Any, Course, Config, int, float]], workers: int):  # type: ignore[no-untyped-def]
+    if workers == 1:
+        for task in tasks:
+            yield _one(task)
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker) as pool:
+        yield from pool.imap_unordered(_one, tasks)

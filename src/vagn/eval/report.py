@@ -1,0 +1,219 @@
+"""The evaluation report (`report/`): metrics.json, metrics.csv, tables.md laid out like the
+paper's Tables I–III, and the figures: trajectories over the course (like Fig. 3), close-ups
+around a hostile and a nonhostile bin (like Fig. 4), and speed along the course."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from vagn.atomic import write_text, write_with
+from vagn.config import Config
+from vagn.eval import metrics as metric_defs
+from vagn.eval.closed_loop import Trial
+from vagn.eval.metrics import arc_length_m, clearance_by_context, path_progress_m
+from vagn.sim.course import Course
+from vagn.sim.plot import draw_course
+
+if TYPE_CHECKING:
+    from vagn.eval.core import EvaluationResult
+
+CONTEXTS = ("GO", "CO", "GH", "GN", "CH", "CN")
+OBSTACLE_CONTEXTS = ("GH", "GN", "CH", "CN")
+#: the paper's own figures, as the issue quotes them (for reference beside ours)
+PAPER = {
+    "hausdorff_m": {"VAGN-VG": "0.3", "DWA": "0.9"},
+    "vel_diff_mps": {"VAGN-VG": "0.09–0.28", "DWA": "0.14–1.06"},
+    "success_rate": {"E2E-G": "0%", "E2E-V": "0%", "E2E-VG": "0%"},
+}
+COLOURS = {"DWA": "#7f7f7f", "E2E-G": "#bcbd22", "E2E-V": "#17becf", "E2E-VG": "#9467bd",
+           "VAGN-V": "#2ca02c", "VAGN-VG": "#d62728", "single-theta": "#8c564b",
+           "VAGN-oracle": "#ff7f0e"}
+
+
+def metrics_document(result: EvaluationResult, course: Course, config: Config,
+                     trials: int) -> dict[str, Any]:
+    footprint = np.asarray(config.robot.footprint)
+    methods: dict[str, Any] = {}
+    for name, summary in result.summaries.items():
+        mean, std = summary.mean, summary.std
+        methods[name] = {
+            "success_rate": summary.success_rate,
+            "n_success": summary.n_success,
+            "hausdorff_m": _num(mean.get("hausdorff_m")),
+            "min_dist_m": {c: _num(mean.get(f"clearance_m.{c}")) for c in OBSTACLE_CONTEXTS},
+            "vel_diff_mps": {c: _num(mean.get(f"speed_diff_mps.{c}")) for c in CONTEXTS},
+            "spread": {k: _num(v) for k, v in std.items()},
+            "duration_s": _num(mean.get("duration_s")),
+        }
+    demo_clearance = clearance_by_context(result.demonstration.poses, footprint, course)
+    return {
+        "course": course.name, "trials": trials, "methods": methods,
+        "demonstration": {"min_dist_m": {c: _num(demo_clearance.get(c))
+                                         for c in OBSTACLE_CONTEXTS},
+                          "duration_s": result.demonstration.duration_s},
+        "evaluation_wall_s": round(result.wall_s, 1),
+    }
+
+
+def write_report(out: Path, result: EvaluationResult, trials: list[Trial], course: Course,
+                 config: Config, n_trials: int) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    doc = metrics_document(result, course, config, n_trials)
+    write_text(out / "metrics.json", json.dumps(doc, indent=2) + "\n")
+    buf = io.StringIO()
+    rows = [t.row() for t in result.metrics]
+    keys: list[str] = []
+    for r in rows:
+        keys.extend(k for k in r if k not in keys)
+    writer = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(out / "metrics.csv", buf.getvalue())
+    write_text(out / "tables.md", tables_markdown(doc))
+    plot_trajectories(out / "trajectories.png", course, result.demonstration, trials)
+    plot_closeups(out / "closeups.png", course, result.demonstration, trials)
+    plot_speed(out / "speed.png", result.demonstration, trials)
+
+
+def _num(value: Any) -> float | None:
+    if value is None or not math.isfinite(float(value)):
+        return None
+    return round(float(value), 4)
+
+
+def _fmt(value: float | None, spread: float | None = None, pct: bool = False) -> str:
+    if value is None:
+        return "–"
+    text = f"{value:.0%}" if pct else f"{value:.2f}"
+    return text + (f" ± {spread:.2f}" if spread is not None else "")
+
+
+def tables_markdown(doc: dict[str, Any]) -> str:
+    lines = [f"# Closed-loop evaluation on `{doc['course']}` ({doc['trials']} trials per method)",
+             "", "Metrics (from `vagn.eval.metrics`):", ""]
+    lines += ["> " + line for line in (metric_defs.__doc__ or "").strip().splitlines()]
+    lines += ["", "Averages over successful trials, ± the standard deviation; – where no trial "
+              "succeeded (or a context was not reached). The paper's column quotes the "
+              "figures the issue cites, for reference.", ""]
+    methods = doc["methods"]
+    lines += ["## Table I: success rate and Hausdorff distance to the demonstration", "",
+              "| method | success | Hausdorff (m) | paper: Hausdorff (m) | paper: success |",
+              "|---|---|---|---|---|"]
+    for name, m in methods.items():
+        lines.append(f"| {name} | {_fmt(m['success_rate'], pct=True)} ({m['n_success']}) | "
+                     f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | "
+                     f"{PAPER['hausdorff_m'].get(name, '')} | "
+                     f"{PAPER['success_rate'].get(name, '')} |")
+    lines += ["", "## Table II: minimum distance to the bins per obstacle context (m)", "",
+              "| method | " + " | ".join(OBSTACLE_CONTEXTS) + " | hostile − nonhostile |",
+              "|---" * (len(OBSTACLE_CONTEXTS) + 2) + "|"]
+    for name, d in [("demonstration", doc["demonstration"]["min_dist_m"]),
+                    *((n, m["min_dist_m"]) for n, m in methods.items())]:
+        lines.append(f"| {name} | " + " | ".join(_fmt(d[c]) for c in OBSTACLE_CONTEXTS)
+                     + f" | {_fmt(_gap(d))} |")
+    lines += ["", "## Table III: speed difference to the demonstration per context (m/s)", "",
+              "| method | " + " | ".join(CONTEXTS) + " | paper |",
+              "|---" * (len(CONTEXTS) + 2) + "|"]
+    for name, m in methods.items():
+        v = m["vel_diff_mps"]
+        lines.append(f"| {name} | " + " | ".join(_fmt(v[c]) for c in CONTEXTS)
+                     + f" | {PAPER['vel_diff_mps'].get(name, '')} |")
+    lines += ["", f"Evaluation wall time: {doc['evaluation_wall_s']} s.", ""]
+    return "\n".join(lines)
+
+
+def _gap(d: dict[str, float | None]) -> float | None:
+    """Mean hostile clearance minus mean nonhostile clearance."""
+    hostile = [d[c] for c in ("GH", "CH") if d.get(c) is not None]
+    non = [d[c] for c in ("GN", "CN") if d.get(c) is not None]
+    if not hostile or not non:
+        return None
+    return float(np.mean([h for h in hostile if h is not None])
+                 - np.mean([n for n in non if n is not None]))
+
+
+# ---------------------------------------------------------------------------------- figures
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, out: Path) -> None:
+    write_with(out, lambda tmp: fig.savefig(tmp, format="png"))
+
+
+def _draw_trials(ax: Any, demonstration: Trial, trials: list[Trial]) -> None:
+    ax.plot(demonstration.poses[:, 0], demonstration.poses[:, 1], color="black", linewidth=2.5,
+            label="demonstration", zorder=11)
+    seen: set[str] = set()
+    for t in trials:
+        label = t.method if t.method not in seen else None
+        seen.add(t.method)
+        ax.plot(t.poses[:, 0], t.poses[:, 1], color=COLOURS.get(t.method, "#333333"),
+                linewidth=1.0, alpha=0.7, label=label, zorder=12,
+                linestyle="-" if t.success else ":")
+
+
+def plot_trajectories(out: Path, course: Course, demonstration: Trial,
+                      trials: list[Trial]) -> None:
+    x0, y0, x1, y1 = course.bounds
+    fig = _figure(11.0, max(3.0, 11.0 * (y1 - y0) / (x1 - x0)) + 1.5)
+    ax = fig.add_subplot()
+    draw_course(ax, course)
+    _draw_trials(ax, demonstration, trials)
+    ax.set_aspect("equal")
+    ax.set_xlim(x0 - 0.2, x1 + 0.2)
+    ax.set_ylim(y0 - 0.2, y1 + 0.2)
+    ax.set_title(f"{course.name}: every trial (dotted: failed) and the demonstration")
+    fig.legend(loc="outside lower center", ncols=5, fontsize=8, frameon=False)
+    _save(fig, out)
+
+
+def plot_closeups(out: Path, course: Course, demonstration: Trial, trials: list[Trial]) -> None:
+    hostile = np.flatnonzero(course.hostile)
+    non = np.flatnonzero(~np.asarray(course.hostile, dtype=bool))
+    picks = [(i, "hostile") for i in hostile[:1]] + [(i, "nonhostile") for i in non[:1]]
+    fig = _figure(10.0, 5.0)
+    for k, (i, kind) in enumerate(picks):
+        ax = fig.add_subplot(1, len(picks), k + 1)
+        draw_course(ax, course)
+        _draw_trials(ax, demonstration, trials)
+        bx, by, _ = course.circles[i]
+        ax.set_xlim(bx - 1.5, bx + 1.5)
+        ax.set_ylim(by - 1.5, by + 1.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"around the first {kind} bin ({bx:.1f}, {by:.1f})")
+        if k == 0:
+            ax.legend(fontsize=7, loc="upper left")
+    _save(fig, out)
+
+
+def plot_speed(out: Path, demonstration: Trial, trials: list[Trial]) -> None:
+    path = demonstration.poses[:, :2]
+    s_demo = arc_length_m(path)
+    fig = _figure(11.0, 4.5)
+    ax = fig.add_subplot()
+    ax.plot(s_demo, demonstration.speeds_mps, color="black", linewidth=2.5,
+            label="demonstration")
+    seen: set[str] = set()
+    for t in trials:
+        if not t.success or t.method in seen:
+            continue  # one successful trial per method keeps the figure readable
+        seen.add(t.method)
+        ax.plot(path_progress_m(path, t.poses[:, :2]), t.speeds_mps,
+                color=COLOURS.get(t.method, "#333333"), linewidth=1.2, label=t.method)
+    ax.set_xlabel("progress along the demonstrated path (m)")
+    ax.set_ylabel("speed (m/s)")
+    ax.set_title("speed along the course (first successful trial of each method)")
+    ax.legend(fontsize=8, ncols=5)
+    _save(fig, out)
