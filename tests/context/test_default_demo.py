@@ -19,11 +19,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.sim.courses import default_demo
 from vagn.config import Config
 from vagn.context import predict, train
-from vagn.ingest import ingest
-from vagn.segment.core import segment
-from vagn.sim.simulate import simulate
 
 pytestmark = pytest.mark.slow
 VAL_ACCURACY = {"v": 0.85, "vg": 0.90}  # measured: see the module docstring
@@ -31,17 +29,10 @@ AGREEMENT_OTHER_SEED = 0.85
 RECALL_OTHER_SEED = 0.45
 
 
-def _demo(root: Path, seed: int) -> Path:
-    sim = simulate(root / f"demo{seed}.bag", seed=seed, segments=root / f"truth{seed}.yaml")
-    demo = ingest([sim.bag], root / f"demo{seed}", Config()).out
-    segment(demo, manual=sim.segments)
-    return demo
-
-
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("context-default")
-    return _demo(root, 0), _demo(root, 7)
+    return default_demo(root, 0), default_demo(root, 7)
 
 
 @pytest.mark.parametrize("modality", ["v", "vg"])

@@ -64,3 +64,15 @@ def simulated_bag(
     )
     return simulate(out, course=straight_course(length_m=length_m), config=config,
                     storage=storage, seed=seed, segments=out.parent / f"{out.name}.segments.yaml")
+
+
+def default_demo(root: Path, seed: int) -> Path:
+    """The simulator's default demo for `seed`: simulated, ingested, segmented by hand from its
+    ground truth (as the paper), under `root`."""
+    from vagn.ingest import ingest
+    from vagn.segment.core import segment
+
+    sim = simulate(root / f"demo{seed}.bag", seed=seed, segments=root / f"truth{seed}.yaml")
+    demo = ingest([sim.bag], root / f"demo{seed}", Config()).out
+    segment(demo, manual=sim.segments)
+    return demo

@@ -7,12 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.sim.courses import default_demo
 from vagn.config import Config
-from vagn.ingest import Demo, ingest
+from vagn.ingest import Demo
 from vagn.planners.replay import build_steps
-from vagn.segment.core import segment
 from vagn.segment.segments import Segmentation
-from vagn.sim.simulate import simulate
 from vagn.tune.core import tune
 from vagn.tune.library import Library
 from vagn.tune.objective import ContextObjective
@@ -21,19 +20,12 @@ pytestmark = pytest.mark.slow
 GRASS, CEMENT = ("GO", "GH", "GN"), ("CO", "CH", "CN")
 
 
-def _demo(root: Path, seed: int) -> Path:
-    sim = simulate(root / f"demo{seed}.bag", seed=seed, segments=root / f"truth{seed}.yaml")
-    demo = ingest([sim.bag], root / f"demo{seed}", Config()).out
-    segment(demo, manual=sim.segments)
-    return demo
-
-
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Library, Path]:
     root = tmp_path_factory.mktemp("default-demo")
-    demo = _demo(root, 1)
+    demo = default_demo(root, 1)
     result = tune(demo, root / "library.yaml", Config(), workers=2, seed=0)
-    return result.library, _demo(root, 2)
+    return result.library, default_demo(root, 2)
 
 
 def test_tuning_about_halves_the_loss(tuned: tuple[Library, Path]) -> None:
