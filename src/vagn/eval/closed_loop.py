@@ -54,8 +54,8 @@ from vagn.atomic import write_with
 from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest.plan import clip_windows, local_goals, pruned_starts
-from vagn.planners.costmap import footprint_radii, padded_footprint
-from vagn.planners.local_costmap import ObstacleWindow, RollingObstacleLayer
+from vagn.planners.costmap import Grid, footprint_radii, padded_footprint
+from vagn.planners.local_costmap import RollingObstacleLayer
 from vagn.planners.params import ParameterSpace, space_for
 from vagn.planners.replay import ReplayStep, plan_step
 from vagn.sim.course import Course
@@ -433,33 +433,19 @@ class FastObstacleLayer(RollingObstacleLayer):
     the same lethal cells and the same float32 distances (tests compare the two), in well
     under a millisecond instead of tens."""
 
-    def update(
-        self,
-        robot_pose: tuple[float, float, float],
-        sensor_xyz: tuple[float, float, float],
-        points_xyz: np.ndarray,
-        footprint: np.ndarray,
-    ) -> ObstacleWindow:
-        self._follow(robot_pose[0], robot_pose[1])
-        if self.single_scan:
-            self.cells[:] = False
-        grid = self.grid
-        pts = points_xyz[(points_xyz[:, 2] >= self.min_z) & (points_xyz[:, 2] <= self.max_z)]
-        start = grid.world_to_map(sensor_xyz[0], sensor_xyz[1])
-        if start is not None and len(pts):
-            _clear_rays(
-                self.cells, grid.origin_x, grid.origin_y, grid.resolution, grid.size_x,
-                grid.size_y, float(sensor_xyz[0]), float(sensor_xyz[1]), start[0], start[1],
-                np.ascontiguousarray(pts[:, :2], dtype=np.float64), self.raytrace_cells,
-            )
-        self._mark(grid, sensor_xyz, pts)
-        self._clear_footprint(grid, robot_pose, footprint)
-        lethal = self.cells.copy()
-        if lethal.any():
-            distance = np.sqrt(_squared_edt(lethal)).astype(np.float32)
-        else:
-            distance = np.full(lethal.shape, np.inf, dtype=np.float32)
-        return ObstacleWindow(grid, lethal, distance)
+    def _clear_rays(self, grid: Grid, sensor: tuple[float, float, float],
+                    pts: np.ndarray) -> None:
+        start = grid.world_to_map(sensor[0], sensor[1])
+        if start is None or len(pts) == 0:
+            return
+        _clear_rays(
+            self.cells, grid.origin_x, grid.origin_y, grid.resolution, grid.size_x,
+            grid.size_y, float(sensor[0]), float(sensor[1]), start[0], start[1],
+            np.ascontiguousarray(pts[:, :2], dtype=np.float64), self.raytrace_cells,
+        )
+
+    def _distance(self, lethal: np.ndarray) -> np.ndarray:
+        return np.sqrt(_squared_edt(lethal)).astype(np.float32)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -177,7 +177,8 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
-def _run(tasks: list[tuple[str, Any, Course, Config, int, float]], workers: int):  # type: ignore[no-untyped-def]
+def _run(tasks: list[tuple[str, Any, Course, Config, int, float]],
+         workers: int) -> Iterator[Trial]:
     if workers == 1:
         for task in tasks:
             yield _one(task)

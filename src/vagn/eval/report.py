@@ -133,12 +133,11 @@ def tables_markdown(doc: dict[str, Any]) -> str:
 
 def _gap(d: dict[str, float | None]) -> float | None:
     """Mean hostile clearance minus mean nonhostile clearance."""
-    hostile = [d[c] for c in ("GH", "CH") if d.get(c) is not None]
-    non = [d[c] for c in ("GN", "CN") if d.get(c) is not None]
+    hostile = [v for c in ("GH", "CH") if (v := d.get(c)) is not None]
+    non = [v for c in ("GN", "CN") if (v := d.get(c)) is not None]
     if not hostile or not non:
         return None
-    return float(np.mean([h for h in hostile if h is not None])
-                 - np.mean([n for n in non if n is not None]))
+    return float(np.mean(hostile) - np.mean(non))
 
 
 # ---------------------------------------------------------------------------------- figures

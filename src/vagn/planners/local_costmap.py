@@ -95,10 +95,14 @@ class RollingObstacleLayer:
         self._clear_footprint(grid, robot_pose, footprint)
         lethal = self.cells.copy()
         if lethal.any():
-            distance = distance_transform_edt(~lethal).astype(np.float32)
+            distance = self._distance(lethal)
         else:
             distance = np.full(lethal.shape, np.inf, dtype=np.float32)
         return ObstacleWindow(grid, lethal, distance)
+
+    def _distance(self, lethal: np.ndarray) -> np.ndarray:
+        """float32 distance (cells) from every cell to the nearest lethal one."""
+        return distance_transform_edt(~lethal).astype(np.float32)
 
     def _clear_rays(self, grid: Grid, sensor: tuple[float, float, float], pts: np.ndarray) -> None:
         """ObstacleLayer::raytraceFreespace: rays clipped to the window, cleared with
