@@ -55,16 +55,14 @@ def test_the_planner_reproduces_its_own_commands(small_demo: Path) -> None:
 def test_true_parameters_are_tuned_back(small_demo: Path) -> None:
     """Identifiability: demonstrations made by the planner itself with random parameters.
 
-    The issue's criteria per draw: mean |Δv| ≤ 0.02 m/s, mean |Δω| ≤ 0.05 rad/s and a loss
-    ≤ 10% of the defaults'. With the default settings 9 of these 12 draws meet all three (on
-    the draws from seed 300 on, also 9 of 12); draw 2's truth lies near the defaults, whose
-    loss is already small (0.055), and ends at 70% of it with |Δω| 0.066; draw 3 ends at 10.0%
-    and draw 4 stalls at 24% with the wrong vtheta_samples. Plain mixed-integer CMA-ES, without
-    the sweeps of vagn.tune.cmaes, met them in 6 of 12: in the sample counts the loss is a
-    needle."""
+    The issue's criteria, for every draw: mean |Δv| ≤ 0.02 m/s, mean |Δω| ≤ 0.05 rad/s and a
+    loss ≤ 10% of the defaults'. With the default settings all 12 draws meet them (and all 36
+    draws from seeds 300, 500 and 700 on). Without the sample-set screen of vagn.tune.cmaes 9
+    of these 12 did (the sample set is a needle in two parameters at once: the sweeps alone
+    left draw 4 at 24% of the defaults' loss with the wrong vtheta_samples); plain
+    mixed-integer CMA-ES, without the sweeps either, 6 of 12."""
     config = Config()
     obj = _objective(small_demo, "GO", small_config())
-    met = 0
     for draw in range(12):
         rng = np.random.default_rng(100 + draw)
         truth = rng.uniform(obj.lower, obj.upper)
@@ -77,9 +75,7 @@ def test_true_parameters_are_tuned_back(small_demo: Path) -> None:
         dv = np.abs(cmds[:, 0] - demo.demo[:, 0]).mean()
         dw = np.abs(cmds[:, 2] - demo.demo[:, 1]).mean()
         ratio = fit.loss_tuned / fit.loss_default
-        assert ratio <= 0.75, (draw, ratio)
-        met += int(dv <= 0.02 and dw <= 0.05 and ratio <= 0.1)
-    assert met >= 9
+        assert dv <= 0.02 and dw <= 0.05 and ratio <= 0.1, (draw, dv, dw, ratio)
 
 
 def _library_bytes(path: Path) -> bytes:

@@ -19,10 +19,23 @@ points of the budget (`SWEEP_AT`) and whenever cma stops, vagn therefore sweeps 
 parameter with the others held at the best point — the integers over their whole box, the
 continuous ones over `SWEEP_GRID` points from bound to bound, one batched replay per
 parameter, up to `SWEEP_ROUNDS` rounds — then restarts CMA-ES from the result with half the
-step size. The sweeps count against the budget. Measured (see the tests' docstrings): on
-planner-made demonstrations more draws are tuned back to their true sample counts, and on
-the default demo the tuned/default loss drops from 0.48 to 0.46 while tuning gets faster
-(larger batches).
+step size. The sweeps count against the budget.
+
+The sweeps move one parameter at a time, but the sample set is a needle in two parameters at
+once — (max_vel_theta, vtheta_samples) and (max_vel_x, vx_samples) together place the sampled
+commands — and the right weights only pay off once the demonstrated commands are among the
+samples. After each sweep vagn therefore screens the sample sets by their lower bound on the
+loss (`vagn.tune.sample_sets`: how close the nearest sample comes to each demonstrated
+command, whatever the weights; no replay, so no evaluations; ties go to the fewer samples,
+since a superset bounds as low). The best-bounded set is tried with the best point's weights
+(one evaluation). When it is decisive — its bound at most `SCREEN_RATIO` of the current
+point's, and what it removes at least `SCREEN_SHARE` of the current loss, so that the samples
+rather than the weights keep the planner from the demonstration — the next CMA-ES run holds
+that set fixed and searches the other parameters from their full step size; the next sweep
+frees it again. The loss alone decides what is kept. Measured on planner-made demonstrations
+(the identifiability test): all 48 draws tuned back (9 of 12 with the sweeps alone, 6 of 12
+with plain CMA-ES). On human demonstrations the samples explain less of the loss, the screen
+is rarely decisive, and the tuned/default losses of the default demo hardly move (0.456).
 
 Resuming: the optimizer is pickled after every `tell`, together with numpy's global random
 state — with integer variables cma draws from it, so the pickle alone would not continue
@@ -46,6 +59,7 @@ import numpy as np
 from vagn.atomic import write_with
 from vagn.errors import VagnError
 from vagn.tune.objective import ContextObjective
+from vagn.tune.sample_sets import SAMPLE_SET, SampleSetBound
 
 Progress = Callable[[int, float], None]  # (evaluations so far, best loss so far)
 
@@ -54,6 +68,15 @@ SWEEP_AT = (0.15, 0.5, 0.85)
 SWEEP_ROUNDS = 2
 #: points across each continuous parameter's box in a sweep (both bounds included)
 SWEEP_GRID = 6
+#: a screened sample set is held fixed when its bound is at most this share of the current
+#: point's, and the bound it removes at least this share of the current loss (the samples, not
+#: the weights, are then what keeps the planner from the demonstration)
+SCREEN_RATIO, SCREEN_SHARE = 0.5, 0.25
+#: grid points over max_vel_x's and max_vel_theta's boxes in a screen (then refined locally)
+SCREEN_GRID = 301
+#: bounds this close to the least (absolute, or as a share of it) count as a tie, which the
+#: smaller sample count wins
+SCREEN_TIE, SCREEN_TIE_SHARE = 1e-4, 0.05
 
 
 @dataclass(frozen=True)
@@ -97,12 +120,17 @@ def run_cmaes(
     lower, upper = objective.lower, objective.upper
     width = np.maximum(upper - lower, 1e-12)
 
-    def start(x0: np.ndarray, sweeps: int, doublings: int, local: bool) -> Any:
-        """A fresh optimizer, seeded by its restart number (sweeps + doublings); after cma
-        stopped (IPOP) with a doubled population, after a scheduled sweep with half the step."""
+    bound = objective.sample_set_bound()
+
+    def start(x0: np.ndarray, sweeps: int, doublings: int, local: bool,
+              fixed: dict[int, float]) -> Any:
+        """A fresh optimizer over the parameters not in `fixed`, seeded by its restart number
+        (sweeps + doublings); after cma stopped (IPOP) with a doubled population, after a
+        scheduled sweep with half the step (unless a screened sample set is held fixed)."""
+        keep = [j for j in range(len(lower)) if j not in fixed]
         opts: dict[str, Any] = {
-            "bounds": [lower.tolist(), upper.tolist()],
-            "CMA_stds": width.tolist(),
+            "bounds": [lower[keep].tolist(), upper[keep].tolist()],
+            "CMA_stds": width[keep].tolist(),
             "popsize": popsize * 2 ** min(doublings, 3),
             "seed": seed + 7919 * (sweeps + doublings),
             "maxfevals": budget,
@@ -110,16 +138,30 @@ def run_cmaes(
             "verb_log": 0,
             "verb_disp": 0,
         }
-        if objective.integer_indices:
-            opts["integer_variables"] = objective.integer_indices
+        integers = [keep.index(j) for j in objective.integer_indices if j in keep]
+        if integers:
+            opts["integer_variables"] = integers
         np.random.seed(opts["seed"])  # cma's integer handling draws from the global state
+        step = sigma0 / 2 if local and not fixed else sigma0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return cma.CMAEvolutionStrategy(x0.tolist(), sigma0 / 2 if local else sigma0, opts)
+            return cma.CMAEvolutionStrategy(x0[keep].tolist(), step, opts)
+
+    def full(population: np.ndarray, fixed: dict[int, float]) -> np.ndarray:
+        """Candidates in all free parameters, the fixed ones filled in."""
+        if not fixed:
+            return population
+        keep = [j for j in range(len(lower)) if j not in fixed]
+        out = np.empty((len(population), len(lower)))
+        out[:, keep] = population
+        for j, v in fixed.items():
+            out[:, j] = v
+        return out
 
     if state is None:
         x0 = objective.start
-        es = start(x0, 0, 0, False)
+        fixed: dict[int, float] = {}
+        es = start(x0, 0, 0, False, fixed)
         loss0 = float(objective.losses(x0[None, :])[0])
         best_x, best_loss, evaluations, generations, elapsed = x0.copy(), loss0, 1, 0, 0.0
         doublings = sweeps = 0
@@ -135,7 +177,7 @@ def run_cmaes(
         evaluations, generations, elapsed = (
             state["evaluations"], state["generations"], state["elapsed"]
         )
-        doublings, sweeps = state["doublings"], state["sweeps"]
+        doublings, sweeps, fixed = state["doublings"], state["sweeps"], state["fixed"]
     if progress is not None:
         progress(evaluations, best_loss)
 
@@ -145,7 +187,7 @@ def run_cmaes(
                 "fingerprint": fingerprint, "done": False, "es": es,
                 "np_random": np.random.get_state(), "loss0": loss0, "best_x": best_x,
                 "best_loss": best_loss, "evaluations": evaluations, "generations": generations,
-                "doublings": doublings, "sweeps": sweeps,
+                "doublings": doublings, "sweeps": sweeps, "fixed": fixed,
                 "elapsed": elapsed + time.perf_counter() - started,
             })
 
@@ -159,20 +201,32 @@ def run_cmaes(
             best_x, best_loss, used = _sweep(objective, best_x, best_loss,
                                              budget - evaluations)
             evaluations += used
-            es = start(best_x, sweeps, doublings, scheduled)
+            screened, decisive = (_screen(objective, bound, best_x, best_loss)
+                                  if bound is not None else ({}, False))
+            x_start = best_x.copy()
+            for j, v in screened.items():
+                x_start[j] = v
+            if screened and evaluations < budget:  # the screened set with the best weights
+                loss = float(objective.losses(x_start[None, :])[0])
+                evaluations += 1
+                if loss < best_loss:
+                    best_x, best_loss = x_start.copy(), loss
+            fixed = screened if decisive else {}
+            es = start(x_start if decisive else best_x, sweeps, doublings, scheduled, fixed)
             save()
             if progress is not None:
                 progress(evaluations, best_loss)
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            population = np.asarray(es.ask())
+            asked = np.asarray(es.ask())
+        population = full(asked, fixed)
         losses = objective.losses(population)
         if not np.all(np.isfinite(losses)):  # the objective guards this; never feed NaN
             raise VagnError("internal error: a non-finite loss reached CMA-ES")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            es.tell(list(population), losses.tolist())
+            es.tell(list(asked), losses.tolist())
         evaluations += len(population)
         generations += 1
         k = int(np.argmin(losses))
@@ -220,6 +274,58 @@ def _sweep(objective: ContextObjective, x: np.ndarray, loss: float,
         if not improved:
             break
     return x, loss, used
+
+
+def _screen(objective: ContextObjective, bound: SampleSetBound, x: np.ndarray,
+            loss: float) -> tuple[dict[int, float], bool]:
+    """The sample set with the least bound (see the module doc), as {index: value} of the free
+    parameters ({} when it bounds no lower than x's), and whether it is decisive enough to
+    hold fixed. Each pair — (max_vel_x,
+    vx_samples) by the speeds' bound, (max_vel_theta, vtheta_samples) by the turn rates' —
+    is screened over its whole box, the velocity on a grid refined around its best point."""
+    lower, upper = objective.lower, objective.upper
+    where = {n: objective.free.index(n) for n in SAMPLE_SET if n in objective.free}
+    if not {"vx_samples", "vtheta_samples"} & set(where) or len(objective.free) - len(where) < 2:
+        return {}, False  # nothing to screen, or too little left for CMA-ES to search
+    start = objective.start_values
+    current = [float(x[where[n]]) if n in where else float(start[n]) for n in SAMPLE_SET]
+
+    def values(name: str) -> np.ndarray:
+        if name not in where:
+            return np.asarray([current[SAMPLE_SET.index(name)]])
+        j = where[name]
+        if j in objective.integer_indices:
+            return np.arange(np.ceil(lower[j]), np.floor(upper[j]) + 1)
+        return np.linspace(lower[j], upper[j], SCREEN_GRID)
+
+    before = float(bound.bound(*current)[0])
+    screened = list(current)
+    for speed, count, pair_bound in ((0, 1, bound.bound_v), (2, 3, bound.bound_w)):
+        # per count the best velocity on the grid, refined twice around it (a near-miss of
+        # the right pair can bound worse than a wrong pair's best point), then the best pair
+        grid, counts = values(SAMPLE_SET[speed]), values(SAMPLE_SET[count])
+        b = pair_bound(np.repeat(grid, len(counts)), np.tile(counts, len(grid)))
+        best_v = grid[np.argmin(b.reshape(len(grid), len(counts)), axis=0)]
+        cell = (grid[-1] - grid[0]) / max(len(grid) - 1, 1)
+        j = where.get(SAMPLE_SET[speed])
+        for _refine in range(2):
+            offsets = np.linspace(-cell, cell, 41)
+            v = best_v[:, None] + offsets[None, :]
+            if j is not None:
+                v = np.clip(v, lower[j], upper[j])
+            b = pair_bound(v.ravel(), np.repeat(counts, len(offsets))).reshape(v.shape)
+            best_v = v[np.arange(len(counts)), np.argmin(b, axis=1)]
+            cell /= 20
+        # fewer samples where they do as well: more samples make a superset, which bounds as
+        # low but lets the planner choose commands the demonstration never gave
+        b = pair_bound(best_v, counts)
+        k = int(np.flatnonzero(b <= b.min() + max(SCREEN_TIE, SCREEN_TIE_SHARE * b.min()))[0])
+        screened[speed], screened[count] = float(best_v[k]), float(counts[k])
+    after = float(bound.bound(*screened)[0])
+    if not after < before:
+        return {}, False
+    decisive = after <= SCREEN_RATIO * before and before - after >= SCREEN_SHARE * loss
+    return {where[n]: screened[SAMPLE_SET.index(n)] for n in where}, decisive
 
 
 def _save(path: Path, state: dict[str, Any]) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from vagn.planners.params import ParameterSpace
 from vagn.planners.replay import ReplayStep, replay_population
+from vagn.tune.sample_sets import SampleSetBound, bound_for
 
 #: a candidate whose replay gives a non-finite loss gets this instead (never NaN for CMA-ES)
 PENALTY = 1e6
@@ -36,6 +37,20 @@ class ContextObjective:
     def __post_init__(self) -> None:
         self.demo = np.asarray([s.command for s in self.steps], dtype=np.float64).reshape(-1, 2)
         self.index = [self.space.names.index(n) for n in self.free]
+        self._cache: dict[str, Any] = {}
+
+    @property
+    def start_values(self) -> dict[str, float]:
+        """Every parameter of the space at its start (the free ones' vector is `start`)."""
+        return {n: float(self.space.start[n]) for n in self.space.names}
+
+    def sample_set_bound(self) -> SampleSetBound | None:
+        """The loss's lower bound over sample sets (`vagn.tune.sample_sets`), when it applies."""
+        if "sample_set_bound" not in self._cache:
+            self._cache["sample_set_bound"] = bound_for(
+                self.steps, self.space.planner, self.fixed, self.weight_v, self.weight_w)
+        bound: SampleSetBound | None = self._cache["sample_set_bound"]
+        return bound
 
     @property
     def start(self) -> np.ndarray:
