@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 import signal
 import subprocess
 import sys
@@ -120,6 +121,19 @@ def test_resume_after_a_kill_gives_the_identical_library(small_demo: Path,
     resumed = run_vagn(*args, "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert out.read_bytes() == (tmp_path / "whole.yaml").read_bytes()
+
+
+def test_a_checkpoint_from_an_older_vagn_is_not_resumed_from(tmp_path: Path) -> None:
+    from vagn.tune.cmaes import CHECKPOINT_VERSION, _load, _save
+
+    path = tmp_path / "GO.pkl"
+    _save(path, {"fingerprint": "f", "done": False})
+    assert _load(path, "f") is not None
+    path.write_bytes(pickle.dumps({"fingerprint": "f", "done": False,
+                                   "version": CHECKPOINT_VERSION - 1}))
+    assert _load(path, "f") is None
+    path.write_bytes(pickle.dumps(["not", "a", "checkpoint"]))
+    assert _load(path, "f") is None
 
 
 def test_too_few_steps_is_an_error_or_a_flagged_fallback(small_demo: Path,

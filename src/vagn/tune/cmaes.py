@@ -328,8 +328,12 @@ def _screen(objective: ContextObjective, bound: SampleSetBound, x: np.ndarray,
     return {where[n]: screened[SAMPLE_SET.index(n)] for n in where}, decisive
 
 
+#: bumped when the checkpoint's contents change; an older checkpoint is not resumed from
+CHECKPOINT_VERSION = 2
+
+
 def _save(path: Path, state: dict[str, Any]) -> None:
-    data = pickle.dumps(state)
+    data = pickle.dumps({**state, "version": CHECKPOINT_VERSION})
     write_with(path, lambda tmp: tmp.write_bytes(data))
 
 
@@ -339,6 +343,8 @@ def _load(path: Path, fingerprint: str) -> dict[str, Any] | None:
     try:
         state: dict[str, Any] = pickle.loads(path.read_bytes())
     except Exception:  # a checkpoint from another vagn or a damaged file: start this one afresh
+        return None
+    if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:
         return None
     if state.get("fingerprint") != fingerprint:
         raise VagnError(
