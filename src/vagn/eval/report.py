@@ -192,6 +192,9 @@ def plot_closeups(out: Path, course: Course, demonstration: Trial, trials: list[
         ax.set_ylim(by - 1.5, by + 1.5)
         ax.set_aspect("equal")
         ax.set_title(f"around the first {kind} bin ({bx:.1f}, {by:.1f})")
+        for label in ax.texts:  # the course's context labels, most of them outside this view:
+            label.set_clip_on(True)  # unclipped they would stretch the layout to nothing
+            label.set_in_layout(False)
         if k == 0:
             ax.legend(fontsize=7, loc="upper left")
     _save(fig, out)
