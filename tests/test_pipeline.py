@@ -63,6 +63,27 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     assert again.ran == [] and len(again.skipped) == 7
 
 
+def test_a_stage_runs_again_when_its_key_or_vagns_code_changes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from vagn import pipeline
+
+    out = tmp_path / "x.txt"
+    calls: list[str] = []
+
+    def work() -> None:
+        calls.append("run")
+        out.write_text("x")
+
+    pipeline._Stages(tmp_path, lambda _: None).run("stage", "k", [out], work)
+    pipeline._Stages(tmp_path, lambda _: None).run("stage", "k", [out], work)
+    assert calls == ["run"]
+    pipeline._Stages(tmp_path, lambda _: None).run("stage", "other", [out], work)
+    assert calls == ["run", "run"]
+    monkeypatch.setattr(pipeline, "_code_digest", lambda: "edited")
+    pipeline._Stages(tmp_path, lambda _: None).run("stage", "other", [out], work)
+    assert calls == ["run", "run", "run"]
+
+
 def test_a_bad_pipeline_file_is_a_clear_error(tmp_path: Path) -> None:
     bad = tmp_path / "p.yaml"
     bad.write_text("out: x\ntrails: 3\n")

@@ -5,8 +5,10 @@ simulate → ingest → segment (by hand, from the simulator's ground truth, as 
 (a bundle per predictor) → evaluate (the demo's course, and the generalisation course).
 
 A stage is skipped when its inputs have not changed: each records, in `OUT/.pipeline/`, a
-key over its settings and the contents of its input files; a stage runs again when the key
-differs or an output is missing (and then every stage after it sees new inputs).
+key over its settings, the contents of its input files and vagn's own source (results depend
+on the code as much as on the inputs: after an upgrade or an edit every stage runs again); a
+stage runs again when the key differs or an output is missing (and then every stage after it
+sees new inputs).
 
 The pipeline file (every key optional; unknown keys are errors)::
 
@@ -107,8 +109,19 @@ def _digest(*parts: Any) -> str:
     return h.hexdigest()
 
 
+def _code_digest() -> str:
+    """A digest of vagn's Python source, part of every stage's key."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 class _Stages:
     def __init__(self, out: Path, log: Log) -> None:
+        self.code = _code_digest()
         self.dir = out / ".pipeline"
         self.dir.mkdir(parents=True, exist_ok=True)
         self.log = log
@@ -116,6 +129,7 @@ class _Stages:
         self.skipped: list[str] = []
 
     def run(self, name: str, key: str, outputs: list[Path], work: Callable[[], None]) -> None:
+        key = _digest(key, self.code)
         stamp = self.dir / f"{name}.json"
         if (stamp.is_file() and all(o.exists() for o in outputs)
                 and json.loads(stamp.read_text()).get("key") == key):
