@@ -19,7 +19,9 @@ def test_the_default_box_is_appld_s() -> None:
         "goal_distance_bias",
         "inflation_radius",
     ]
-    assert s.lower.tolist() == [0.2, 0.7, 3, 3, 0.01, 0, 0, 0]  # occdist_scale: params.py
+    # occdist_scale and vtheta_samples: params.py says why they start above APPLD's
+    assert s.lower.tolist() == [0.2, 0.7, 3, 4, 0.01, 0, 0, 0]
+    assert DWA_LOCAL_PLANNER.lower.tolist() == [0.2, 0.7, 3, 3, 0.01, 0, 0, 0]
     assert s.upper.tolist() == [2.0, 2.2, 20, 60, 1, 1, 1, 0.5]
     assert list(s.start.values()) == [0.5, 1.57, 6, 20, 0.1, 0.75, 1.0, 0.3]
     assert s.integer_indices == [2, 3]
@@ -32,7 +34,7 @@ def test_the_default_box_is_appld_s() -> None:
 
 def test_values_are_rounded_clipped_and_split_by_location() -> None:
     v = TRAJECTORY_PLANNER.to_values(np.array([3.0, 1.5, 7.6, 2.0, 0.2, 0.5, 0.5, 0.4]))
-    assert v["max_vel_x"] == 2.0 and v["vx_samples"] == 8 and v["vtheta_samples"] == 3
+    assert v["max_vel_x"] == 2.0 and v["vx_samples"] == 8 and v["vtheta_samples"] == 4
     planner = TRAJECTORY_PLANNER.planner_params(v)
     assert planner["min_vel_theta"] == -1.5 and "inflation_radius" not in planner
     assert TRAJECTORY_PLANNER.inflation_params(v) == {"inflation_radius": 0.4}

@@ -137,13 +137,19 @@ def _p(
 # occdist_scale starts at ROS's default 0.01 rather than 0: at 0 the trajectory score ignores the
 # inflated costs, so inflation_radius no longer shapes the command and tuning would report an
 # arbitrary radius; from 0.01 up, a context that wants no berth gets a radius of 0 instead.
+# TrajectoryPlanner's vtheta_samples starts at 4: its phase F samples th_min + i·dth for
+# i < vtheta_samples − 1 (never th_max), so with 3 a robot driving straight is offered only
+# ω = th_min and the window's middle, 0: it cannot turn toward +ω without stopping to rotate
+# in place. Eq. 1 may pick 3 on a straight context (it did for GO on the default demo) and the
+# set then fails at the first left corner (VAGN-oracle on l_course, 7 of 10 stuck there).
+# dwa_local_planner samples both ends of its window and keeps 3.
 TRAJECTORY_PLANNER = ParameterSpace(
     "trajectory_planner",
     (
         _p("max_vel_x", 0.55, 0.2, 2.0, 0.5),
         _p("max_vel_theta", 1.0, 0.7, 2.2, 1.57),
         _p("vx_samples", 20, 3, 20, 6, integer=True, ros_range=(1, 300)),
-        _p("vtheta_samples", 20, 3, 60, 20, integer=True, ros_range=(1, 300)),
+        _p("vtheta_samples", 20, 4, 60, 20, integer=True, ros_range=(1, 300)),
         _p("occdist_scale", 0.01, 0.01, 1.0, 0.1, ros_range=(0.0, 5.0)),
         _p("path_distance_bias", 0.6, 0.0, 1.0, 0.75, ros_range=(0.0, 5.0)),
         _p("goal_distance_bias", 0.8, 0.0, 1.0, 1.0, ros_range=(0.0, 5.0)),
