@@ -112,9 +112,9 @@ def test_a_planner_made_demo_bounds_zero_at_its_truth_and_the_screen_finds_it(
                          for n in ("vx_samples", "vtheta_samples")))
         held += int(decisive)
     assert found == 6
-    # held fixed where the samples explain much of the defaults' loss: all but the first draw,
-    # whose defaults' error is mostly the weights' (bound 0.019 of a loss of 0.19)
-    assert held == 5
+    # and held fixed in every draw: the first draw's defaults' error is mostly the weights'
+    # (bound 0.019 of a loss of 0.19), but its screened set leaves a bound of nearly zero
+    assert held == 6
 
 
 def test_the_bound_does_not_apply_to_dwa_or_a_holonomic_robot(

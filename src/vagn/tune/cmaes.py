@@ -30,7 +30,8 @@ command, whatever the weights; no replay, so no evaluations; ties go to the fewe
 since a superset bounds as low). The best-bounded set is tried with the best point's weights
 (one evaluation). When it is decisive — its bound at most `SCREEN_RATIO` of the current
 point's, and what it removes at least `SCREEN_SHARE` of the current loss, so that the samples
-rather than the weights keep the planner from the demonstration — the next CMA-ES run holds
+rather than the weights keep the planner from the demonstration; or its bound nearly zero
+(`SCREEN_EXACT`), every demonstrated command one of its samples — the next CMA-ES run holds
 that set fixed and searches the other parameters from their full step size; the next sweep
 frees it again. The loss alone decides what is kept. Measured on planner-made demonstrations
 (the identifiability test): all 48 draws tuned back (9 of 12 with the sweeps alone, 6 of 12
@@ -72,6 +73,9 @@ SWEEP_GRID = 6
 #: point's, and the bound it removes at least this share of the current loss (the samples, not
 #: the weights, are then what keeps the planner from the demonstration)
 SCREEN_RATIO, SCREEN_SHARE = 0.5, 0.25
+#: ... or whatever that share, when its bound is at most this share of the current point's:
+#: then (nearly) every demonstrated command is one of its samples
+SCREEN_EXACT = 0.05
 #: grid points over max_vel_x's and max_vel_theta's boxes in a screen (then refined locally)
 SCREEN_GRID = 301
 #: bounds this close to the least (absolute, or as a share of it) count as a tie, which the
@@ -324,7 +328,8 @@ def _screen(objective: ContextObjective, bound: SampleSetBound, x: np.ndarray,
     after = float(bound.bound(*screened)[0])
     if not after < before:
         return {}, False
-    decisive = after <= SCREEN_RATIO * before and before - after >= SCREEN_SHARE * loss
+    decisive = after <= SCREEN_EXACT * before or (
+        after <= SCREEN_RATIO * before and before - after >= SCREEN_SHARE * loss)
     return {where[n]: screened[SAMPLE_SET.index(n)] for n in where}, decisive
 
 
