@@ -35,8 +35,8 @@ rather than the weights keep the planner from the demonstration; or its bound ne
 that set fixed and searches the other parameters from their full step size; the next sweep
 frees it again. The loss alone decides what is kept. Measured on planner-made demonstrations
 (the identifiability test): all 48 draws tuned back (9 of 12 with the sweeps alone, 6 of 12
-with plain CMA-ES). On human demonstrations the samples explain less of the loss, the screen
-is rarely decisive, and the tuned/default losses of the default demo hardly move (0.456).
+with plain CMA-ES). On human demonstrations the samples explain less of the loss and the screen
+is rarely decisive: on the default demo it left the library as it was without it.
 
 Resuming: the optimizer is pickled after every `tell`, together with numpy's global random
 state — with integer variables cma draws from it, so the pickle alone would not continue
@@ -126,12 +126,16 @@ def run_cmaes(
 
     bound = objective.sample_set_bound()
 
+    def kept(fixed: dict[int, float]) -> list[int]:
+        """The indices CMA-ES searches while `fixed` is held."""
+        return [j for j in range(len(lower)) if j not in fixed]
+
     def start(x0: np.ndarray, sweeps: int, doublings: int, local: bool,
               fixed: dict[int, float]) -> Any:
         """A fresh optimizer over the parameters not in `fixed`, seeded by its restart number
         (sweeps + doublings); after cma stopped (IPOP) with a doubled population, after a
         scheduled sweep with half the step (unless a screened sample set is held fixed)."""
-        keep = [j for j in range(len(lower)) if j not in fixed]
+        keep = kept(fixed)
         opts: dict[str, Any] = {
             "bounds": [lower[keep].tolist(), upper[keep].tolist()],
             "CMA_stds": width[keep].tolist(),
@@ -155,9 +159,8 @@ def run_cmaes(
         """Candidates in all free parameters, the fixed ones filled in."""
         if not fixed:
             return population
-        keep = [j for j in range(len(lower)) if j not in fixed]
         out = np.empty((len(population), len(lower)))
-        out[:, keep] = population
+        out[:, kept(fixed)] = population
         for j, v in fixed.items():
             out[:, j] = v
         return out
@@ -262,7 +265,7 @@ def _sweep(objective: ContextObjective, x: np.ndarray, loss: float,
         improved = False
         for j in order:
             if j in integers:
-                values = np.arange(np.ceil(lower[j]), np.floor(upper[j]) + 1)
+                values = _integers_in(lower[j], upper[j])
                 values = values[values != np.round(x[j])]
             else:
                 values = np.linspace(lower[j], upper[j], SWEEP_GRID)
@@ -280,13 +283,18 @@ def _sweep(objective: ContextObjective, x: np.ndarray, loss: float,
     return x, loss, used
 
 
+def _integers_in(lower: float, upper: float) -> np.ndarray:
+    """Every integer of a box (the values of vx_samples or vtheta_samples)."""
+    return np.arange(np.ceil(lower), np.floor(upper) + 1)
+
+
 def _screen(objective: ContextObjective, bound: SampleSetBound, x: np.ndarray,
             loss: float) -> tuple[dict[int, float], bool]:
     """The sample set with the least bound (see the module doc), as {index: value} of the free
     parameters ({} when it bounds no lower than x's), and whether it is decisive enough to
-    hold fixed. Each pair — (max_vel_x,
-    vx_samples) by the speeds' bound, (max_vel_theta, vtheta_samples) by the turn rates' —
-    is screened over its whole box, the velocity on a grid refined around its best point."""
+    hold fixed. Each pair — (max_vel_x, vx_samples) by the speeds' bound, (max_vel_theta,
+    vtheta_samples) by the turn rates' — is screened over its whole box, the velocity on a grid
+    refined around its best point."""
     lower, upper = objective.lower, objective.upper
     where = {n: objective.free.index(n) for n in SAMPLE_SET if n in objective.free}
     if not {"vx_samples", "vtheta_samples"} & set(where) or len(objective.free) - len(where) < 2:
@@ -299,7 +307,7 @@ def _screen(objective: ContextObjective, bound: SampleSetBound, x: np.ndarray,
             return np.asarray([current[SAMPLE_SET.index(name)]])
         j = where[name]
         if j in objective.integer_indices:
-            return np.arange(np.ceil(lower[j]), np.floor(upper[j]) + 1)
+            return _integers_in(lower[j], upper[j])
         return np.linspace(lower[j], upper[j], SCREEN_GRID)
 
     before = float(bound.bound(*current)[0])

@@ -37,7 +37,6 @@ class ContextObjective:
     def __post_init__(self) -> None:
         self.demo = np.asarray([s.command for s in self.steps], dtype=np.float64).reshape(-1, 2)
         self.index = [self.space.names.index(n) for n in self.free]
-        self._cache: dict[str, Any] = {}
 
     @property
     def start_values(self) -> dict[str, float]:
@@ -46,11 +45,8 @@ class ContextObjective:
 
     def sample_set_bound(self) -> SampleSetBound | None:
         """The loss's lower bound over sample sets (`vagn.tune.sample_sets`), when it applies."""
-        if "sample_set_bound" not in self._cache:
-            self._cache["sample_set_bound"] = bound_for(
-                self.steps, self.space.planner, self.fixed, self.weight_v, self.weight_w)
-        bound: SampleSetBound | None = self._cache["sample_set_bound"]
-        return bound
+        return bound_for(self.steps, self.space.planner, self.fixed, self.weight_v,
+                         self.weight_w)
 
     @property
     def start(self) -> np.ndarray:

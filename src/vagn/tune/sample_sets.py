@@ -50,7 +50,6 @@ class SampleSetBound:
         p = TpParams.from_params(params)
         self.weight_v, self.weight_w = float(weight_v), float(weight_w)
         tw = p.sim_period if p.dwa else p.sim_time
-        self.sim_time = p.sim_time
         self.min_vel_x = p.min_vel_x
         self.in_place = p.min_in_place_vel_theta
         self.escape_vel = p.escape_vel
