@@ -51,6 +51,8 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
         assert 0.0 <= m["success_rate"] <= 1.0, name
         if m["n_success"]:
             assert 0.0 <= m["hausdorff_m"] < 10.0, name
+            where = m["hausdorff_where"]  # the contexts that set it, one count per success
+            assert set(where) <= {"GO", "CO", "GH", "CN"} and sum(where.values()) == m["n_success"]
             assert all(v is None or -0.5 < v < 3.0 for v in m["min_dist_m"].values()), name
             assert all(v is None or 0.0 <= v < 2.5 for v in m["vel_diff_mps"].values()), name
     assert doc["methods"]["DWA"]["success_rate"] == 1.0  # an easy straight course

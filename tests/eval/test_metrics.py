@@ -17,6 +17,7 @@ from vagn.eval.metrics import (
     footprint_clearance_m,
     footprint_clearances_m,
     hausdorff_m,
+    hausdorff_where,
     obstacle_contexts,
     path_progress_m,
     speed_difference_by_context,
@@ -40,6 +41,16 @@ def test_hausdorff_of_two_polylines() -> None:
     assert hausdorff_m(a[:1], a) == pytest.approx(2.0)
     assert hausdorff_m(a, a[::-1]) == 0.0
     assert math.isnan(hausdorff_m(a, np.zeros((0, 2))))
+
+
+def test_hausdorff_names_the_demonstrated_sample_that_sets_it() -> None:
+    demo = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    # the trial strays to (1.8, 2.5): it sets the distance, and its nearest demo sample is (2, 0)
+    strays = np.array([[0.0, 0.0], [1.8, 2.5], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
+    assert hausdorff_where(strays, demo) == pytest.approx((math.hypot(0.2, 2.5), 1))
+    # the trial cuts the demonstration short: the demo sample it never came near sets it
+    assert hausdorff_where(demo[:2], demo) == pytest.approx((2.0, 2))
+    assert hausdorff_where(demo, np.zeros((0, 2)))[1] == -1
 
 
 # ---------------------------------------------------------------------------------- clearance
@@ -151,12 +162,33 @@ def test_trial_metrics_against_hand_computed_values() -> None:
     assert m.duration_s == pytest.approx(0.05 * (len(executed) - 1))
     assert m.path_length_m == pytest.approx(6.6)
     row = m.row()
+    assert row["hausdorff_context"] == m.hausdorff_context and "hausdorff_context" not in m.values()
     assert row["clearance_m.GH"] == pytest.approx(0.485)
     assert row["speed_diff_mps.CO"] == pytest.approx(0.1)
     # the demonstration against itself
     same = trial_metrics(demo, demo, course, JACKAL)
     assert same.hausdorff_m == 0.0
     assert all(v == pytest.approx(0.0) for v in same.speed_diff_mps.values())
+
+
+def test_the_context_where_the_hausdorff_distance_is_set() -> None:
+    course = straight_course()  # GH: x in [1.5, 3.5]; CN: [5.2, 7.2]
+    demo_poses = _along(1.5, 0.8, 7.4)
+    demo = _trial(demo_poses, np.full(len(demo_poses), 0.5), course)
+
+    def detour(at_x: float, seed: int) -> Trial:
+        poses = demo_poses.copy()
+        poses[:, 1] += 0.6 * np.exp(-(((poses[:, 0] - at_x) / 0.3) ** 2))
+        return _trial(poses, np.full(len(poses), 0.5), course, seed=seed)
+
+    runs = [detour(2.5, 1), detour(6.2, 2), detour(2.4, 3)]
+    metrics = [trial_metrics(t, demo, course, JACKAL) for t in runs]
+    assert [m.hausdorff_context for m in metrics] == ["GH", "CN", "GH"]
+    assert all(m.hausdorff_m == pytest.approx(0.6, abs=1e-3) for m in metrics)
+    assert summarize(metrics).hausdorff_contexts == {"GH": 2, "CN": 1}
+    failed = _trial(_along(0.4, 0.8, 3.0), np.full(45, 0.5), course, "timeout", seed=4)
+    with_failure = [*metrics, trial_metrics(failed, demo, course, JACKAL)]
+    assert summarize(with_failure).hausdorff_contexts == {"GH": 2, "CN": 1}  # successes only
 
 
 def test_summary_averages_successful_trials_only() -> None:

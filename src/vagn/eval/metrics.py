@@ -6,7 +6,9 @@ library was tuned on, both sampled at the planner rate in the map frame:
 * **success**: the trial reached the goal (`sim.goal_tolerance_m`) without a collision.
 * **Hausdorff distance** (m): between the executed and the demonstrated trajectories of the
   robot's centre, as point sets (the samples): max of scipy's directed Hausdorff distances
-  both ways.
+  both ways. Being a maximum, it is set at one place; the report names that place's
+  ground-truth context (*where*): the context of the demonstrated sample farthest from the
+  trial, or of the demonstrated sample nearest to the trial's sample farthest from it.
 * **clearance** (m), per obstacle context: for each bin, the minimum over the trajectory of the
   distance from the robot's footprint (`robot.footprint`, unpadded) to the bin's surface
   (negative when they overlap); a bin belongs to the ground-truth context at its centre
@@ -46,11 +48,20 @@ _CHUNK = 256  #: samples per block of the samples × segments distance matrix
 # ---------------------------------------------------------------------------------- geometry
 def hausdorff_m(a_xy: np.ndarray, b_xy: np.ndarray) -> float:
     """The (symmetric) Hausdorff distance between two point sequences (N×2, M×2)."""
+    return hausdorff_where(a_xy, b_xy)[0]
+
+
+def hausdorff_where(a_xy: np.ndarray, b_xy: np.ndarray) -> tuple[float, int]:
+    """The Hausdorff distance between `a_xy` and `b_xy` (as `hausdorff_m`) and the index of the
+    sample of `b` that attains it: b's sample farthest from a, or, when a's farthest sample
+    sets the distance, b's sample nearest to that one (−1 when either is empty)."""
     a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
     b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
     if len(a) == 0 or len(b) == 0:
-        return math.nan
-    return float(max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0]))
+        return math.nan, -1
+    d_ab, _, j_b = directed_hausdorff(a, b)
+    d_ba, i_b, _ = directed_hausdorff(b, a)
+    return (float(d_ab), int(j_b)) if d_ab >= d_ba else (float(d_ba), int(i_b))
 
 
 def footprint_clearances_m(
@@ -194,6 +205,7 @@ class TrialMetrics:
     duration_s: float
     path_length_m: float
     hausdorff_m: float
+    hausdorff_context: str  #: where the Hausdorff distance is set (see `hausdorff_where`)
     clearance_m: dict[str, float]  #: per obstacle context
     speed_diff_mps: dict[str, float]  #: per context (NaN: not visited)
 
@@ -204,6 +216,7 @@ class TrialMetrics:
             "method": self.method, "seed": self.seed, "outcome": self.outcome,
             "success": self.success, "duration_s": self.duration_s,
             "path_length_m": self.path_length_m, "hausdorff_m": self.hausdorff_m,
+            "hausdorff_context": self.hausdorff_context,
         }
         out.update({f"clearance_m.{k}": v for k, v in self.clearance_m.items()})
         out.update({f"speed_diff_mps.{k}": v for k, v in self.speed_diff_mps.items()})
@@ -212,7 +225,7 @@ class TrialMetrics:
     def values(self) -> dict[str, float]:
         """The numeric metrics of `row`, the ones `summarize` averages."""
         return {k: float(v) for k, v in self.row().items()
-                if k not in ("method", "seed", "outcome", "success")}
+                if k not in ("method", "seed", "outcome", "success", "hausdorff_context")}
 
 
 def trial_metrics(
@@ -223,6 +236,8 @@ def trial_metrics(
 ) -> TrialMetrics:
     """All of a trial's metrics against the demonstration (`footprint`: the robot's polygon,
     `config.robot.footprint`)."""
+    demo_xy = demonstration.poses[:, :2]
+    hd, at = hausdorff_where(trial.poses[:, :2], demo_xy)
     return TrialMetrics(
         method=trial.method,
         seed=trial.seed,
@@ -230,7 +245,9 @@ def trial_metrics(
         success=trial.success,
         duration_s=trial.duration_s,
         path_length_m=trial.path_length_m,
-        hausdorff_m=hausdorff_m(trial.poses[:, :2], demonstration.poses[:, :2]),
+        hausdorff_m=hd,
+        hausdorff_context=course.context_names[int(course.context_at(demo_xy[at][None])[0])]
+        if at >= 0 else "",
         clearance_m=clearance_by_context(trial.poses, footprint, course),
         speed_diff_mps=speed_difference_by_context(
             trial.poses[:, :2], trial.speeds_mps, trial.contexts,
@@ -249,6 +266,8 @@ class MethodSummary:
     n_success: int
     mean: dict[str, float] = field(default_factory=dict)
     std: dict[str, float] = field(default_factory=dict)
+    #: over the successes: how many trials' Hausdorff distance was set in each context, most first
+    hausdorff_contexts: dict[str, int] = field(default_factory=dict)
 
     @property
     def success_rate(self) -> float:
@@ -278,7 +297,11 @@ def summarize(metrics: Sequence[TrialMetrics], method: str | None = None) -> Met
         vals = vals[np.isfinite(vals)]
         mean[k] = float(vals.mean()) if len(vals) else math.nan
         std[k] = float(vals.std(ddof=1)) if len(vals) > 1 else math.nan
-    return MethodSummary(name, len(metrics), len(good), mean, std)
+    where: dict[str, int] = {}
+    for m in good:
+        where[m.hausdorff_context] = where.get(m.hausdorff_context, 0) + 1
+    ranked = dict(sorted(where.items(), key=lambda kv: -kv[1]))
+    return MethodSummary(name, len(metrics), len(good), mean, std, ranked)
 
 
 def summarize_all(metrics: Sequence[TrialMetrics]) -> dict[str, MethodSummary]:

@@ -49,6 +49,7 @@ def metrics_document(result: EvaluationResult, course: Course, config: Config,
             "success_rate": summary.success_rate,
             "n_success": summary.n_success,
             "hausdorff_m": _num(mean.get("hausdorff_m")),
+            "hausdorff_where": summary.hausdorff_contexts,
             "min_dist_m": {c: _num(mean.get(f"clearance_m.{c}")) for c in OBSTACLE_CONTEXTS},
             "vel_diff_mps": {c: _num(mean.get(f"speed_diff_mps.{c}")) for c in CONTEXTS},
             "spread": {k: _num(v) for k, v in std.items()},
@@ -106,11 +107,13 @@ def tables_markdown(doc: dict[str, Any]) -> str:
               "figures the issue cites, for reference.", ""]
     methods = doc["methods"]
     lines += ["## Table I: success rate and Hausdorff distance to the demonstration", "",
-              "| method | success | Hausdorff (m) | paper: Hausdorff (m) | paper: success |",
-              "|---|---|---|---|---|"]
+              "| method | success | Hausdorff (m) | set in (trials) | paper: Hausdorff (m) "
+              "| paper: success |",
+              "|---|---|---|---|---|---|"]
     for name, m in methods.items():
+        where = ", ".join(f"{c} {n}" for c, n in m["hausdorff_where"].items()) or "–"
         lines.append(f"| {name} | {_fmt(m['success_rate'], pct=True)} ({m['n_success']}) | "
-                     f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | "
+                     f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | {where} | "
                      f"{PAPER['hausdorff_m'].get(name, '')} | "
                      f"{PAPER['success_rate'].get(name, '')} |")
     lines += ["", "## Table II: minimum distance to the bins per obstacle context (m)", "",
