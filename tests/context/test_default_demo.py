@@ -11,8 +11,11 @@ V 88.2%. With a fully connected scan embedding instead of the circular convoluti
 93.2% and 89.0% with CH recall 53%: right after its first bin the view ahead (cement, the next
 orange bin 1–2 m away) is the view from CO before it; only the bin beside or behind, in the
 scan, tells them apart. What is left is mostly GO/CO at the terrain boundaries, where the
-camera sees the new ground before the robot stands on it. The bounds below are what vagn
-achieves, not the issue's where it falls short (95% / 90% / 90%).
+camera sees the new ground before the robot stands on it. The seed also places the validation
+blocks, and moves the validation figure far more than the other demo's: seeds 0 / 1 / 2 gave
+VG 93.8 / 92.0 / 90.7% (seed-7 agreement 93.2 / 93.2 / 93.1%) and V 88.9 / 93.2 / 71.0% (at
+seed 2 the GH block lies after the last orange bin, with no bin in view). The bounds below are
+what vagn achieves, not the issue's where it falls short (95% / 90% / 90%).
 """
 
 from __future__ import annotations
