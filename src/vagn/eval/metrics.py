@@ -238,6 +238,7 @@ def trial_metrics(
     `config.robot.footprint`)."""
     demo_xy = demonstration.poses[:, :2]
     hd, at = hausdorff_where(trial.poses[:, :2], demo_xy)
+    where = course.context_names[int(course.context_at(demo_xy[at][None])[0])] if at >= 0 else ""
     return TrialMetrics(
         method=trial.method,
         seed=trial.seed,
@@ -246,12 +247,11 @@ def trial_metrics(
         duration_s=trial.duration_s,
         path_length_m=trial.path_length_m,
         hausdorff_m=hd,
-        hausdorff_context=course.context_names[int(course.context_at(demo_xy[at][None])[0])]
-        if at >= 0 else "",
+        hausdorff_context=where,
         clearance_m=clearance_by_context(trial.poses, footprint, course),
         speed_diff_mps=speed_difference_by_context(
             trial.poses[:, :2], trial.speeds_mps, trial.contexts,
-            demonstration.poses[:, :2], demonstration.speeds_mps, course.context_names,
+            demo_xy, demonstration.speeds_mps, course.context_names,
         ),
     )
 
