@@ -29,6 +29,7 @@ spread. Everything is plain numpy/scipy.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -297,11 +298,8 @@ def summarize(metrics: Sequence[TrialMetrics], method: str | None = None) -> Met
         vals = vals[np.isfinite(vals)]
         mean[k] = float(vals.mean()) if len(vals) else math.nan
         std[k] = float(vals.std(ddof=1)) if len(vals) > 1 else math.nan
-    where: dict[str, int] = {}
-    for m in good:
-        where[m.hausdorff_context] = where.get(m.hausdorff_context, 0) + 1
-    ranked = dict(sorted(where.items(), key=lambda kv: -kv[1]))
-    return MethodSummary(name, len(metrics), len(good), mean, std, ranked)
+    where = dict(Counter(m.hausdorff_context for m in good).most_common())
+    return MethodSummary(name, len(metrics), len(good), mean, std, where)
 
 
 def summarize_all(metrics: Sequence[TrialMetrics]) -> dict[str, MethodSummary]:
