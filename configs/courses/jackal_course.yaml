@@ -30,10 +30,13 @@ obstacles:                           # bins (radius 0.2 m, height 0.5 m) in gent
 contexts:
   names: [GO, CO, GH, GN, CH, CN]
   open: {grass: GO, cement: CO}      # open ground takes its terrain's open context
-  regions:                           # near bins: about 1 m before the first to 1 m after the last
-    - {context: GH, polygon: [[3.5, 0.0], [8.1, 0.0], [8.1, 3.0], [3.5, 3.0]]}
+  regions:                           # near bins: about 1 m before the first to 1 m after the last,
+                                     # or on to the terrain's change when that is nearer than
+                                     # 1 m more: a sliver between them would be a context no
+                                     # camera sees (its nearest ground is 0.67 m ahead)
+    - {context: GH, polygon: [[3.5, 0.0], [8.6, 0.0], [8.6, 3.0], [3.5, 3.0]]}
     - {context: CH, polygon: [[10.0, 0.0], [14.8, 0.0], [14.8, 3.0], [10.0, 3.0]]}
-    - {context: CN, polygon: [[11.5, 3.0], [16.3, 3.0], [16.3, 6.0], [11.5, 6.0]]}
+    - {context: CN, polygon: [[11.0, 3.0], [16.3, 3.0], [16.3, 6.0], [11.0, 6.0]]}
     - {context: GN, polygon: [[6.4, 3.0], [11.0, 3.0], [11.0, 6.0], [6.4, 6.0]]}
 start: [1.5, 1.5, 0.0]               # x, y, yaw
 goal: [1.5, 4.5]

@@ -27,10 +27,10 @@ obstacles:
 contexts:
   names: [GO, CO, GH, GN, CH, CN]
   open: {grass: GO, cement: CO}
-  regions:
-    - {context: CN, polygon: [[2.6, 0.0], [6.8, 0.0], [6.8, 3.0], [2.6, 3.0]]}
+  regions:                           # as jackal_course's: on to a terrain change less than 1 m on
+    - {context: CN, polygon: [[2.6, 0.0], [7.0, 0.0], [7.0, 3.0], [2.6, 3.0]]}
     - {context: GH, polygon: [[7.8, 0.0], [11.8, 0.0], [11.8, 3.0], [7.8, 3.0]]}
     - {context: CH, polygon: [[11.0, 6.7], [14.0, 6.7], [14.0, 10.3], [11.0, 10.3]]}
-    - {context: GN, polygon: [[11.0, 10.5], [14.0, 10.5], [14.0, 14.3], [11.0, 14.3]]}
+    - {context: GN, polygon: [[11.0, 10.3], [14.0, 10.3], [14.0, 14.3], [11.0, 14.3]]}
 start: [1.5, 1.5, 0.0]
 goal: [12.5, 15.0]

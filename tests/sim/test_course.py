@@ -8,8 +8,10 @@ import pytest
 import yaml
 
 from tests.sim.courses import straight_course, straight_course_dict
+from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.sim.course import COURSES_DIR, DEFAULT_COURSE, TERRAIN_TYPES, Course
+from vagn.sim.global_planner import plan_global_path
 
 
 @pytest.mark.parametrize("path", sorted(COURSES_DIR.glob("*.yaml")), ids=lambda p: p.stem)
@@ -24,6 +26,35 @@ def test_shipped_courses_have_all_six_contexts_along_the_route(path: Path) -> No
     assert course.hostile.any() and (~course.hostile).any()
     # hostile and nonhostile bins are geometrically identical
     assert len({(o.radius_m, o.height_m) for o in course.obstacles}) == 1
+
+
+#: each shipped course's contexts along its global plan, as its header comment and the README
+#: list them
+DOCUMENTED_ROUTES = {
+    "jackal_course": ("GO", "GH", "CO", "CH", "CO", "CN", "GN", "GO", "CO"),
+    "l_course": ("CO", "CN", "GO", "GH", "GO", "CO", "CH", "GN", "GO"),
+}
+SHORTEST_STRETCH_M = 0.6  # the slivers were 0.2–0.5 m; l_course's shortest stretches are 0.7 m
+
+
+@pytest.mark.parametrize("path", sorted(COURSES_DIR.glob("*.yaml")), ids=lambda p: p.stem)
+def test_shipped_courses_run_their_documented_route_without_slivers(path: Path) -> None:
+    """A context region that stops short of a terrain change leaves a sliver of another context
+    (0.5 m: a third of a second at cement speed) that a person segmenting the video would not
+    mark, and that no camera can tell from its neighbour: the camera's nearest ground is 0.67 m
+    ahead. Every stretch of the route is a context a person would name."""
+    course = Course.from_yaml(path)
+    cfg = Config()
+    plan = plan_global_path(course, cfg.robot, cfg.sim.global_planner)
+    along_m = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan[:, :2], axis=0).T))])
+    contexts = course.context_at(plan[:, :2])
+    change = np.flatnonzero(np.diff(contexts)) + 1
+    starts, ends = np.concatenate([[0], change]), np.concatenate([change, [len(plan) - 1]])
+    route = tuple(course.context_names[contexts[s]] for s in starts)
+    assert route == DOCUMENTED_ROUTES[course.name]
+    lengths = {f"{i}:{name}": round(float(along_m[e] - along_m[s]), 2)
+               for i, (name, s, e) in enumerate(zip(route, starts, ends))}
+    assert min(lengths.values()) >= SHORTEST_STRETCH_M, lengths
 
 
 def test_default_course_is_the_paper_layout() -> None:
