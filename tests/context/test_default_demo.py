@@ -2,20 +2,28 @@
 
 The issue asks for validation accuracy ≥ 95% (VG) and ≥ 90% (V), and, on a demo simulated
 with another seed (unseen noise, lighting and sun), recall ≥ 90% for every context with VG.
-The context of a frame is the region the robot stands in, while the camera looks 0.7 m and
-more ahead: for about a quarter of the frames the context at the robot differs from the one
-0.7 m ahead (bin regions begin 1 m before the first bin and end 1 m after the last, which by
-then is behind the camera). Measured (seed 0, defaults): validation accuracy VG 93.8%, V 88.9%;
-on the seed-7 demo agreement VG 93.2% (recall GO 84, CO 88, GH 98, GN 100, CH 95, CN 99%),
-V 88.2%. With a fully connected scan embedding instead of the circular convolutions, VG got
-93.2% and 89.0% with CH recall 53%: right after its first bin the view ahead (cement, the next
-orange bin 1–2 m away) is the view from CO before it; only the bin beside or behind, in the
-scan, tells them apart. What is left is mostly GO/CO at the terrain boundaries, where the
-camera sees the new ground before the robot stands on it. The seed also places the validation
-blocks, and moves the validation figure far more than the other demo's: seeds 0 / 1 / 2 gave
-VG 93.8 / 92.0 / 90.7% (seed-7 agreement 93.2 / 93.2 / 93.1%) and V 88.9 / 93.2 / 71.0% (at
-seed 2 the GH block lies after the last orange bin, with no bin in view). The bounds below are
-what vagn achieves, not the issue's where it falls short (95% / 90% / 90%).
+The context of a frame is the region the robot stands in, while the camera's nearest ground is
+0.67 m ahead: just before a terrain change the camera sees only the new ground, and just after
+a bin region ends (1 m after its last bin) the bin is beside or behind the robot. Measured
+(seed 0, defaults): validation accuracy VG 97.0%, V 90.2%; on the seed-7 demo agreement VG 94.9%
+(recall GO 85, CO 97, GH 98, GN 100, CH 99, CN 84%), V 88.8% (CH 51%). Until the course's GH
+and CN regions reached the terrain change, two 0.5 m slivers of GO and CO between them held 40
+of VG's 55 errors on the seed-7 demo (93.2% agreement). What is left lies within about 0.3 m
+(6 frames) of a context change: the second GO stretch is 1.4 m long, between the last blue bin
+behind and the cement ahead, and CN ends where the camera already sees the grass. With a fully
+connected scan embedding instead of the circular convolutions, CH recall was 53% on the old
+course: right after its first bin the view ahead (cement, the next orange bin 1–2 m away) is
+the view from CO before it; only the bin beside or behind, in the scan, tells them apart.
+The seed also places the validation blocks, and moves the validation figure far more than the
+other demo's: seeds 0 / 1 / 2 gave VG 97.0 / 93.9 / 78.0% (seed-7 agreement 94.9 / 94.5 /
+92.8%) and V 90.2 / 89.0 / 58.5%. At seed 2 the GN block is the stretch approaching the last blue
+bin, and VG calls 25 of its 32 frames CN: the frames before CN ends also show grass and a blue
+bin 1–1.7 m ahead, from cement. Leaving the last 0.7 m before every context change out of
+training gets all 32 right (VG 97.6%), but the other demo's agreement falls to 83.6–88.8%: the
+model then calls those frames the next context there. The bounds below
+are the issue's for VG's validation accuracy (95%), and otherwise what vagn achieves (the
+issue's 90% for V's validation accuracy is met by 0.2 points at seed 0 only, its 90% recall on
+the other demo is not met).
 """
 
 from __future__ import annotations
@@ -29,8 +37,8 @@ from vagn.config import Config
 from vagn.context import predict, train
 
 pytestmark = pytest.mark.slow
-VAL_ACCURACY = {"v": 0.85, "vg": 0.91}  # measured: see the module docstring
-AGREEMENT_OTHER_SEED = {"v": 0.85, "vg": 0.90}
+VAL_ACCURACY = {"v": 0.88, "vg": 0.95}  # measured: see the module docstring
+AGREEMENT_OTHER_SEED = {"v": 0.86, "vg": 0.93}
 RECALL_OTHER_SEED = 0.8
 
 

@@ -29,8 +29,9 @@ class ImageBranch(nn.Module):
     Global pooling makes the embedding say *what* is in view (the ground's colour, a bin's
     colour and size) rather than *where on the course* the robot is: a flattened map lets the
     network memorise the course's layout from the walls, which does not transfer to another
-    run (measured: 56% agreement on a demo with another seed, against 91% pooled), let alone
-    another course. It also keeps the head independent of the input size.
+    run (measured before the default course's slivers were mended: 56% agreement on a demo
+    with another seed, against 91% pooled), let alone another course. It also keeps the head
+    independent of the input size.
     """
 
     def __init__(self, input_hw: Sequence[int], mean_rgb: Sequence[float],
@@ -86,8 +87,9 @@ class ScanBranch(nn.Module):
     Like the image branch's pooling, this says *what* is around the robot (a bin-sized object
     within a metre, a wall) rather than at which bearing: a bin of a context that the camera
     has already passed is beside or behind the robot, at a different beam each time. Measured
-    on the seed-7 demo against a fully connected embedding of the same beams: CH recall 95%
-    instead of 53%, agreement 93.2% instead of 89.0%.
+    on the seed-7 demo (before the default course's slivers were mended) against a fully
+    connected embedding of the same beams: CH recall 95% instead of 53%, agreement 93.2%
+    instead of 89.0%.
     """
 
     def __init__(self, embedding: int = SCAN_EMBEDDING) -> None:
