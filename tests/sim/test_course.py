@@ -40,9 +40,9 @@ SHORTEST_STRETCH_M = 0.6  # the slivers were 0.2–0.5 m; l_course's shortest st
 @pytest.mark.parametrize("path", sorted(COURSES_DIR.glob("*.yaml")), ids=lambda p: p.stem)
 def test_shipped_courses_run_their_documented_route_without_slivers(path: Path) -> None:
     """A context region that stops short of a terrain change leaves a sliver of another context
-    (0.5 m: a third of a second at cement speed) that a person segmenting the video would not
-    mark, and that no camera can tell from its neighbour: the camera's nearest ground is 0.67 m
-    ahead. Every stretch of the route is a context a person would name."""
+    (0.5 m: 12–17 frames, under a second of the demonstration) that a person segmenting the
+    video would not mark, and that no camera can tell from its neighbour: the camera's nearest
+    ground is 0.67 m ahead. Every stretch of the route is a context a person would name."""
     course = Course.from_yaml(path)
     cfg = Config()
     plan = plan_global_path(course, cfg.robot, cfg.sim.global_planner)
