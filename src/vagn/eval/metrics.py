@@ -239,7 +239,8 @@ def trial_metrics(
     `config.robot.footprint`)."""
     demo_xy = demonstration.poses[:, :2]
     hd, at = hausdorff_where(trial.poses[:, :2], demo_xy)
-    where = course.context_names[int(course.context_at(demo_xy[at][None])[0])] if at >= 0 else ""
+    # the demonstration carries its ground-truth context per sample
+    where = course.context_names[int(demonstration.contexts[at])] if at >= 0 else ""
     return TrialMetrics(
         method=trial.method,
         seed=trial.seed,
