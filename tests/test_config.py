@@ -35,6 +35,7 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("planner:\n  trajectory_planner: {simtime: 1.0}\n", "unknown .*'simtime'"),
         ("planner:\n  trajectory_planner: {max_vel_x: 1.0}\n", "is a tuned parameter"),
         ("sim:\n  scan_rate_hz: 30\n", "multiple of sim.scan_rate_hz"),
+        ("context:\n  scan_beams: 8\n", "context.scan_beams ≥ 16"),
         ("sim:\n  demonstrator: {speed_mps: {grass: -1}}\n", "must be positive"),
     ],
 )

@@ -373,9 +373,10 @@ class ContextConfig:
         if h < 16 or w < 16:
             raise VagnError(f"{where}: context.input_size must be at least 16×16 (four 2× "
                             f"poolings), got {h}×{w}")
-        if self.scan_beams < 1 or self.scan_clip_m <= 0:
-            raise VagnError(f"{where}: context.scan_beams ≥ 1 and context.scan_clip_m > 0 "
-                            "are required")
+        if self.scan_beams < 16 or self.scan_clip_m <= 0:
+            raise VagnError(f"{where}: context.scan_beams ≥ 16 (two 2× poolings, then a "
+                            "quarter of what is left behind the robot) and "
+                            "context.scan_clip_m > 0 are required")
         if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0 or self.patience < 1:
             raise VagnError(f"{where}: context.epochs, batch_size, patience ≥ 1 and "
                             "learning_rate > 0 are required")

@@ -18,19 +18,26 @@ def test_circular_conv_equals_torch_s_circular_padding() -> None:
         assert torch.allclose(ours(x), reference(x), atol=1e-6)
 
 
-def test_the_scan_embedding_does_not_depend_on_the_bearing() -> None:
-    """A bin beside the robot reads the same at any bearing: rotating the scan by a multiple
-    of the pooling stride (2 × 2 beams) leaves the embedding as it is."""
+def test_the_scan_embedding_says_ahead_or_behind_but_not_the_bearing() -> None:
+    """A bin reads the same at any bearing ahead of the robot (rotating the scan by a multiple
+    of the pooling stride, 2 × 2 beams, within the front half leaves the embedding as it is),
+    and differently once it is behind. Beam 0 of the 180 is −π, directly behind: the half
+    ahead is beams 44–135."""
     torch.manual_seed(0)
     branch = ScanBranch().eval()
-    scan = torch.ones(1, 180)
-    scan[0, 40:44] = 0.1  # a bin-sized object at one bearing
-    rotated = torch.roll(scan, shifts=72, dims=1)
-    other = torch.ones(1, 180)
+
+    def bin_at(beam: int) -> torch.Tensor:
+        scan = torch.ones(1, 180)
+        scan[0, beam:beam + 4] = 0.1  # a bin-sized object
+        return scan
+
+    ahead, ahead_rotated, behind = bin_at(64), bin_at(104), bin_at(164)
     with torch.no_grad():
-        assert torch.allclose(branch(scan), branch(rotated), atol=1e-6)
-        assert not torch.allclose(branch(scan), branch(other), atol=1e-3)
+        assert torch.allclose(branch(ahead), branch(ahead_rotated), atol=1e-6)
+        assert not torch.allclose(branch(ahead), branch(behind), atol=1e-3)
+        assert not torch.allclose(branch(ahead), branch(torch.ones(1, 180)), atol=1e-3)
     with torchscript_notices_silenced():
         scripted = torch.jit.script(branch)
     with torch.no_grad():
-        assert torch.allclose(scripted(scan), branch(scan), atol=1e-6)
+        for scan in (ahead, behind, torch.rand(3, 90)):
+            assert torch.allclose(scripted(scan), branch(scan), atol=1e-6)

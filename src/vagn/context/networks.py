@@ -82,14 +82,21 @@ class ContextNetV(nn.Module):
 class ScanBranch(nn.Module):
     """The pooled scan (beams all round the robot, ranges scaled to [0, 1]) → an embedding:
     three 1-D convolutions with circular padding (the scan wraps round at ±π), then the
-    feature map's global mean and maximum per channel, then a linear layer.
+    feature map's mean and maximum per channel over the middle half of the beams (ahead of
+    the robot, for a scan that starts behind it as a 360° scan from −π does) and over the
+    other half (behind it), then a linear layer.
 
     Like the image branch's pooling, this says *what* is around the robot (a bin-sized object
     within a metre, a wall) rather than at which bearing: a bin of a context that the camera
     has already passed is beside or behind the robot, at a different beam each time. Measured
     on the seed-7 demo (before the default course's slivers were mended) against a fully
     connected embedding of the same beams: CH recall 95% instead of 53%, agreement 93.2%
-    instead of 89.0%.
+    instead of 89.0%. Pooling the two halves apart keeps the one bearing that tells
+    contexts apart near their ends, whether a bin is still ahead or already behind: on the
+    mended course, training seeds 0 / 1 / 2, the lowest recall on the seed-7 demo rose from
+    82.6 / 81.0 / 80.5% (one pool over all beams) to 89.2 / 82.8 / 86.2%, agreement from
+    95.1 / 94.2 / 93.2% to 95.1 / 95.3 / 95.7%. The mirror augmentation maps each half onto
+    itself.
     """
 
     def __init__(self, embedding: int = SCAN_EMBEDDING) -> None:
@@ -103,11 +110,16 @@ class ScanBranch(nn.Module):
                        nn.ReLU(inplace=True)]
             c_in = c_out
         self.features = nn.Sequential(*layers)
-        self.embed = nn.Sequential(nn.Linear(2 * c_in, embedding), nn.ReLU(inplace=True))
+        self.embed = nn.Sequential(nn.Linear(4 * c_in, embedding), nn.ReLU(inplace=True))
 
     def forward(self, scan: torch.Tensor) -> torch.Tensor:
         maps = self.features(scan.unsqueeze(1))
-        return self.embed(torch.cat([maps.mean(dim=2), maps.amax(dim=2)], dim=1))
+        n = maps.shape[2]
+        quarter = n // 4
+        ahead = maps[:, :, quarter:n - quarter]
+        behind = torch.cat([maps[:, :, n - quarter:], maps[:, :, :quarter]], dim=2)
+        return self.embed(torch.cat([ahead.mean(dim=2), ahead.amax(dim=2),
+                                     behind.mean(dim=2), behind.amax(dim=2)], dim=1))
 
 
 class CircularConv1d(nn.Module):
