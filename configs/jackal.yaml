@@ -141,6 +141,8 @@ context:                           # the context predictor (vagn train; the runt
   val_fraction: 0.2                # a contiguous validation block inside every segment
   guard_steps: 5                   # frames between training and validation blocks, in neither
   patience: 8                      # early stopping on the validation loss
+  refit: true                      # then the same schedule on every frame up to the best
+                                   # epoch: that model is exported (validation: the first)
   augment:                         # outdoor jitter (± fractions; crop: shift in pixels)
     brightness: 0.25
     contrast: 0.2

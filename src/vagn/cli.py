@@ -361,20 +361,27 @@ def train(
 
     cfg = Config.from_yaml(config)
     with Progress(
-        TextColumn("epoch"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
         TextColumn("val loss {task.fields[loss]} accuracy {task.fields[acc]}"),
         console=err_console, disable=not err_console.is_terminal,
     ) as bar:
-        task = bar.add_task("train", total=epochs or cfg.context.epochs, loss="-", acc="-")
+        task = bar.add_task("epoch", total=epochs or cfg.context.epochs, loss="-", acc="-")
 
         def report(epoch: int, total: int, _train: float, val: float, acc: float) -> None:
             bar.update(task, completed=epoch, loss=f"{val:.3f}", acc=f"{acc:.1%}")
 
+        def report_refit(epoch: int, total: int) -> None:
+            bar.update(task, description="refit on every frame", completed=epoch, total=total,
+                       loss="-", acc="-")
+
         result = run_train(demo, out, cfg, modality.lower(), epochs=epochs, seed=seed,
-                           val_fraction=val_fraction, segments=segments, on_epoch=report)
+                           val_fraction=val_fraction, segments=segments, on_epoch=report,
+                           on_refit_epoch=report_refit)
+    refit = (f"; exported: refit on all {result.refit_steps} frames for {result.best_epoch} "
+             "epochs" if result.refit_steps else "")
     out_console.print(f"{modality.upper()} on {result.device}: validation accuracy "
                       f"{result.val_accuracy:.1%} (best epoch {result.best_epoch} of "
-                      f"{result.epochs_run})", highlight=False)
+                      f"{result.epochs_run}){refit}", highlight=False)
     out_console.print(format_confusion(result.confusion, result.contexts), highlight=False)
     out_console.print(f"wrote {result.model_path}, {result.onnx_path}, {result.report_path}, "
                       f"{result.confusion_png}", highlight=False)

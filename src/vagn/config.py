@@ -362,6 +362,7 @@ class ContextConfig:
     val_fraction: float = 0.2  #: a contiguous block inside every segment
     guard_steps: int = 5  #: frames between training and validation blocks, used by neither
     patience: int = 8  #: early stopping: epochs without a lower validation loss
+    refit: bool = True  #: export a model trained again on every frame up to the best epoch
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     rate_hz: float = 5.0  #: runtime: predictions per second (the paper's 5 Hz)
     hysteresis_frames: int = 3  #: M: a new context must win this many consecutive predictions

@@ -98,6 +98,27 @@ def test_the_same_seed_gives_the_same_model(trained, small_demo: Path, tmp_path:
     assert not all(torch.equal(first[k], v) for k, v in other.network.state_dict().items())
 
 
+def test_validation_figures_are_the_held_out_model_s_and_the_export_is_refit(
+        trained, small_demo: Path, tmp_path: Path) -> None:
+    """The refit trains the same schedule on every frame up to the epoch that validation
+    chose: the validation figures stay those of the model that did not see the validation
+    blocks, and the exported network is another one."""
+    refit = trained["vg"]
+    config = small_config().with_overrides(context={"refit": False})
+    held_out = train(small_demo, tmp_path / "held_out.pt", config, "vg", seed=0)
+    assert held_out.refit_steps == 0
+    assert refit.refit_steps == len(np.load(small_demo / "stamp_ns.npy"))
+    assert refit.val_accuracy == held_out.val_accuracy
+    np.testing.assert_array_equal(refit.confusion, held_out.confusion)
+    first, second = refit.network.state_dict(), held_out.network.state_dict()
+    assert not all(torch.equal(first[k], v) for k, v in second.items())
+    report = json.loads(refit.report_path.read_text())
+    assert report["refit_steps"] == refit.refit_steps
+    assert report["train_steps"] + report["val_steps"] < refit.refit_steps
+    meta = ContextModel(refit.model_path).metadata
+    assert meta.training["refit_steps"] == refit.refit_steps
+
+
 def test_predict_reports_agreement_with_the_segments(trained, small_demo: Path,
                                                       tmp_path: Path) -> None:
     result = trained["vg"]

@@ -39,17 +39,23 @@ class TrainResult:
     report_path: Path
     confusion_png: Path
     contexts: tuple[str, ...]
-    val_accuracy: float
-    confusion: np.ndarray  #: rows true, columns predicted (validation frames)
+    val_accuracy: float  #: of the model trained without the validation blocks
+    confusion: np.ndarray  #: rows true, columns predicted (validation frames), the same model's
     best_epoch: int
     epochs_run: int
+    refit_steps: int  #: frames the exported model was refit on (0: no refit)
     device: str
 
 
 def train(demo: Path, out: Path, config: Config, modality: str, *, epochs: int | None = None,
           seed: int = 0, val_fraction: float | None = None, segments: Path | None = None,
-          on_epoch: EpochReport | None = None) -> TrainResult:
-    """Train the V or VG context network on the demo's segments and export it."""
+          on_epoch: EpochReport | None = None,
+          on_refit_epoch: Callable[[int, int], None] | None = None) -> TrainResult:
+    """Train the V or VG context network on the demo's segments and export it.
+
+    The validation figures are those of the model trained without the validation blocks;
+    with `context.refit` (the default) the exported model is trained again on every frame
+    for the epochs that validation chose."""
     if modality not in MODALITIES:
         raise VagnError(f"--modality must be one of {', '.join(MODALITIES)}, got '{modality}'")
     cfg = config.context
@@ -67,15 +73,27 @@ def train(demo: Path, out: Path, config: Config, modality: str, *, epochs: int |
     k = len(frames.contexts)
     matrix = confusion(trained.val_true, trained.val_pred, k)
     accuracy = float(np.trace(matrix) / matrix.sum())
+    exported, refit_steps = trained, 0
+    if cfg.refit:
+        # The validation blocks and their guards take a fifth or more of every segment
+        # out of training, and with them, wherever they fall, the frames next to a context
+        # change: the ones that only a few frames show and that a model then gets wrong on
+        # another run. Once validation has chosen the epoch, the same schedule runs again on
+        # every frame up to that epoch, and that model is exported.
+        everything = np.arange(len(frames.labels))
+        exported = fit(frames, everything, everything[:0], modality, cfg, n_epochs, seed,
+                       _refit_report(on_refit_epoch), stop_epoch=trained.best_epoch)
+        refit_steps = len(everything)
     training = {"demo": str(demo), "seed": seed, "epochs_run": trained.epochs_run,
                 "best_epoch": trained.best_epoch, "val_accuracy": accuracy,
-                "train_steps": len(train_idx), "val_steps": len(val_idx)}
-    meta = metadata(frames.contexts, modality, cfg.input_size, trained.mean_rgb,
-                    trained.std_rgb, cfg.scan_beams, frames.scan_beams_in, cfg.scan_clip_m,
+                "train_steps": len(train_idx), "val_steps": len(val_idx),
+                "refit_steps": refit_steps}
+    meta = metadata(frames.contexts, modality, cfg.input_size, exported.mean_rgb,
+                    exported.std_rgb, cfg.scan_beams, frames.scan_beams_in, cfg.scan_clip_m,
                     training)
     onnx_path = out.with_suffix(".onnx")
     check = val_idx[:16]
-    export(trained.model, meta, out, onnx_path, frames.images[check], frames.scans[check])
+    export(exported.model, meta, out, onnx_path, frames.images[check], frames.scans[check])
     recall = matrix.diagonal() / np.maximum(matrix.sum(axis=1), 1)
     report = {**training, "modality": modality, "contexts": list(frames.contexts),
               "confusion": matrix.tolist(),
@@ -86,8 +104,15 @@ def train(demo: Path, out: Path, config: Config, modality: str, *, epochs: int |
     png = out.with_suffix(".confusion.png")
     plot_confusion(matrix, frames.contexts, f"{modality.upper()} validation accuracy "
                    f"{accuracy:.1%}", png)
-    return TrainResult(trained.model, modality, out, onnx_path, report_path, png, frames.contexts, accuracy, matrix,
-                       trained.best_epoch, trained.epochs_run, pick_device().type)
+    return TrainResult(exported.model, modality, out, onnx_path, report_path, png,
+                       frames.contexts, accuracy, matrix, trained.best_epoch, trained.epochs_run,
+                       refit_steps, pick_device().type)
+
+
+def _refit_report(on_refit_epoch: Callable[[int, int], None] | None) -> EpochReport | None:
+    if on_refit_epoch is None:
+        return None
+    return lambda epoch, epochs, *_: on_refit_epoch(epoch, epochs)
 
 
 def plot_confusion(matrix: np.ndarray, contexts: tuple[str, ...], title: str,

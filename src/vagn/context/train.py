@@ -82,7 +82,10 @@ def augment(images: torch.Tensor, scans: torch.Tensor, cfg: AugmentConfig,
 
 def fit(frames: Frames, train_idx: np.ndarray, val_idx: np.ndarray, modality: str,
         cfg: ContextConfig, epochs: int, seed: int,
-        on_epoch: EpochReport | None = None) -> Trained:
+        on_epoch: EpochReport | None = None, stop_epoch: int | None = None) -> Trained:
+    """Train on `train_idx` over a budget of `epochs` and return the epoch with the lowest
+    validation loss (early stopping). With `stop_epoch`, validation is skipped and the
+    weights after that epoch of the same schedule are returned (the refit on every frame)."""
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -139,6 +142,13 @@ def fit(frames: Frames, train_idx: np.ndarray, val_idx: np.ndarray, modality: st
             ema.update_parameters(model)
             total += loss.item() * len(idx)
         schedule.step()
+        if stop_epoch is not None:
+            if on_epoch is not None:
+                on_epoch(epoch, stop_epoch, total / len(order), float("nan"), float("nan"))
+            if epoch == stop_epoch:
+                best_state, best_epoch = copy.deepcopy(ema.module.state_dict()), epoch
+                break
+            continue
         val_loss, val_pred = _evaluate(ema, forward, val_idx, labels, weights, cfg.batch_size)
         val_acc = float((val_pred == frames.labels[val_idx]).mean())
         history.append({"epoch": epoch, "train_loss": total / len(order), "val_loss": val_loss,
@@ -153,6 +163,9 @@ def fit(frames: Frames, train_idx: np.ndarray, val_idx: np.ndarray, modality: st
     assert best_state is not None
     model.load_state_dict(best_state)
     model = model.cpu().eval()
+    if stop_epoch is not None:
+        return Trained(model, mean_rgb, std_rgb, best_epoch, best_epoch, history,
+                       np.zeros(0, np.int64), np.zeros(0, np.int64))
     _, val_pred = _evaluate(model, forward, val_idx, labels, weights, cfg.batch_size)
     return Trained(model, mean_rgb, std_rgb, best_epoch, len(history), history, val_pred,
                    frames.labels[val_idx])
