@@ -93,7 +93,8 @@ class ScanBranch(nn.Module):
     connected embedding of the same beams: CH recall 95% instead of 53%, agreement 93.2%
     instead of 89.0%. Pooling the two halves apart keeps the one bearing that tells
     contexts apart near their ends, whether a bin is still ahead or already behind: on the
-    mended course, training seeds 0 / 1 / 2, the lowest recall on the seed-7 demo rose from
+    mended course, training seeds 0 / 1 / 2 (one initialisation each, the held-out model
+    exported), the lowest recall on the seed-7 demo rose from
     82.6 / 81.0 / 80.5% (one pool over all beams) to 89.2 / 82.8 / 86.2%, agreement from
     95.1 / 94.2 / 93.2% to 95.1 / 95.3 / 95.7%. The mirror augmentation maps each half onto
     itself.
