@@ -4,6 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DEMO   := runs/demo
+# pytest-xdist: one worker per core, each test file on one worker (its module fixtures built once)
+WORKERS ?= auto
+PYTEST := $(BIN)/python -m pytest -q -n $(WORKERS) --dist loadfile
 
 .PHONY: venv ros1 test test-fast lint bench demo clean
 
@@ -15,10 +18,10 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 test: venv ros1  ## the whole suite, slow end-to-end tests included (what CI runs)
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 test-fast: venv ros1  ## skip the slow end-to-end tests
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 ros1:  ## Debian's ROS1 and .venv/ros1 for the robot-node tests (root; quick when installed)
 	bash scripts/install-ros1.sh
