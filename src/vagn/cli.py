@@ -413,6 +413,10 @@ def predict(
         out_console.print(f"agreement with segments.yaml: {result.agreement:.1%}; recall: "
                           + ", ".join(f"{c} {r:.1%}" for c, r in result.recall.items()),
                           highlight=False)
+        out_console.print(f"the runtime policy's active set: {result.active_agreement:.1%}; "
+                          "recall: " + ", ".join(f"{c} {r:.1%}"
+                                                 for c, r in result.active_recall.items()),
+                          highlight=False)
 
 
 @app.command("export")

@@ -129,9 +129,11 @@ def test_predict_reports_agreement_with_the_segments(trained, small_demo: Path,
     assert pred.agreement is not None and 0 <= pred.agreement <= 1
     assert set(pred.recall) == set(result.contexts)
     assert set(pred.active) <= {*result.contexts, "default"}
+    assert pred.active_agreement is not None and 0 <= pred.active_agreement <= 1
+    assert set(pred.active_recall) == set(result.contexts)
     proc = run_vagn("predict", result.model_path, small_demo, "--out", tmp_path / "q.csv")
     assert proc.returncode == 0, proc.stderr
-    assert "agreement" in proc.stdout
+    assert "agreement" in proc.stdout and "active set" in proc.stdout
 
 
 def _rewrite_metadata(src: Path, dst: Path, change: dict) -> None:

@@ -12,7 +12,7 @@ import csv
 import io
 import json
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -157,6 +157,10 @@ class Prediction:
     active: list[str]  #: the runtime policy's active set per step ("default" or a context)
     agreement: float | None  #: per-frame agreement with segments.yaml, when present
     recall: dict[str, float]
+    #: the same for the active set (what the robot would have switched to; "default" counts
+    #: as wrong)
+    active_agreement: float | None
+    active_recall: dict[str, float]
 
 
 def predict(model_path: Path, source: Path, config: Config, out: Path | None = None,
@@ -207,16 +211,17 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
     predicted, confidence = p.argmax(axis=1), p.max(axis=1)
     cfg = config.context
     policy = ContextPolicy(cfg.hysteresis_frames, cfg.confidence_threshold, cfg.unsure_hold_s)
-    active = []
-    for t, k, c in zip(demo.time_s, predicted, confidence):
-        decision = policy.observe(meta.contexts[k], float(c), float(t))
-        active.append(decision.context or "default")
-    agreement, recall = None, {}
+    active = active_at_rate(policy, np.asarray(demo.time_s),
+                            [meta.contexts[k] for k in predicted], confidence, cfg.rate_hz)
+    agreement: float | None = None
+    active_agreement: float | None = None
+    recall: dict[str, float] = {}
+    active_recall: dict[str, float] = {}
     if labels is not None:
-        agreement = float((predicted == labels).mean())
-        for k, name in enumerate(meta.contexts):
-            if (labels == k).any():
-                recall[name] = float((predicted[labels == k] == k).mean())
+        agreement, recall = _agreement(predicted, labels, meta.contexts)
+        index = {name: k for k, name in enumerate(meta.contexts)}
+        active_idx = np.asarray([index.get(a, -1) for a in active])  # "default": never right
+        active_agreement, active_recall = _agreement(active_idx, labels, meta.contexts)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["step", "time_s", "predicted", "confidence", "active"]
@@ -227,4 +232,28 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
         writer.writerow(row + ([meta.contexts[labels[i]]] if labels is not None else []))
     write_text(out, buf.getvalue())
     return Prediction(out, tuple(meta.contexts), predicted, confidence, active, agreement,
-                      recall)
+                      recall, active_agreement, active_recall)
+
+
+def active_at_rate(policy: ContextPolicy, time_s: np.ndarray, predicted: Sequence[str],
+                   confidence: np.ndarray, rate_hz: float) -> list[str]:
+    """The runtime policy's active set ("default" or a context) at every recorded frame, run as
+    the robot's node runs it: on the newest frame once its slot has come (slots `1 / rate_hz` s
+    apart), the decision holding until the next. Hysteresis counts predictions, so at the
+    paper's 5 Hz a new context wins (M − 1) / 5 s after it is first seen, whatever the
+    recording's frame rate."""
+    period_s = 1.0 / rate_hz
+    active, current, next_slot = [], "default", -np.inf
+    for t, name, c in zip(time_s, predicted, confidence):
+        if t >= next_slot - 1e-6:  # 20 Hz stamps reach a 0.2 s slot only up to rounding
+            current = policy.observe(name, float(c), float(t)).context or "default"
+            next_slot = t + period_s
+        active.append(current)
+    return active
+
+
+def _agreement(pred: np.ndarray, labels: np.ndarray,
+               contexts: Sequence[str]) -> tuple[float, dict[str, float]]:
+    recall = {name: float((pred[labels == k] == k).mean())
+              for k, name in enumerate(contexts) if (labels == k).any()}
+    return float((pred == labels).mean()), recall
