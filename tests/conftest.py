@@ -29,6 +29,13 @@ SUFFIX = {
 }
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Files with slow tests first: under pytest-xdist a long file handed out last is the whole
+    suite's tail, the other worker idle (alphabetically, the tuning files come last)."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)
+
+
 @dataclass
 class Events:
     """Messages to write: (topic, record_ns, builder). Tests edit the list before writing."""
