@@ -410,13 +410,12 @@ def predict(
     out_console.print(f"{len(result.predicted)} steps → {result.csv_path}; predicted: "
                       + ", ".join(f"{c} {n}" for c, n in counts.items()), highlight=False)
     if result.agreement is not None:
-        out_console.print(f"agreement with segments.yaml: {result.agreement:.1%}; recall: "
-                          + ", ".join(f"{c} {r:.1%}" for c, r in result.recall.items()),
-                          highlight=False)
-        out_console.print(f"the runtime policy's active set: {result.active_agreement:.1%}; "
-                          "recall: " + ", ".join(f"{c} {r:.1%}"
-                                                 for c, r in result.active_recall.items()),
-                          highlight=False)
+        for what, agreement, recall in (
+                ("agreement with segments.yaml", result.agreement, result.recall),
+                ("the runtime policy's active set", result.active_agreement, result.active_recall)):
+            out_console.print(f"{what}: {agreement:.1%}; recall: "
+                              + ", ".join(f"{c} {r:.1%}" for c, r in recall.items()),
+                              highlight=False)
 
 
 @app.command("export")
