@@ -11,9 +11,12 @@ Measured (seed 0, defaults: the scan pooled ahead and behind apart, the exported
 every frame, the image branch channels-last): validation accuracy VG 98.8%, V 87.8%; on the
 seed-7 demo agreement VG 97.9% (recall GO 98, CO 99, GH 100, GN 97, CH 100, CN 89.5%), V 88.2%
 (CH 61%). Training seeds 1 / 2: VG 93.9 / 89.0% validation, 95.7 / 98.0% agreement, lowest
-recall CN 86.0 / 90.7%. The same recipe in the NCHW layout (other floating-point sums, so
-another training path) gave at seeds 0 / 1 / 2 VG 97.0 / 94.5 / 93.9% validation, 97.0 / 95.4 /
-97.7% agreement, lowest recall CN 84.9 / 87.2 / 83.7%, and at seed 0 V 92.7% / 88.8%.
+recall CN 86.0 / 90.7%. On another machine (AMD EPYC, AVX-512) this test gave VG 98.2%
+validation, 98.5% agreement, lowest recall CN 94.2%, V 92.7% / 88.3%; there on one thread:
+VG 100% / 97.2%, CN 84.9%, V 89.0% / 89.3%. The same recipe in the NCHW layout (other
+floating-point sums, so another training path) gave at seeds 0 / 1 / 2 VG 97.0 / 94.5 / 93.9%
+validation, 97.0 / 95.4 / 97.7% agreement, lowest recall CN 84.9 / 87.2 / 83.7%, and at seed 0
+V 92.7% / 88.8%.
 
 What keeps V near 90% and VG's CN below it are frames that the camera cannot tell apart:
 - A bin region goes on 1 m past its last bin (to the terrain's change, where that is nearer
@@ -24,7 +27,9 @@ What keeps V near 90% and VG's CN below it are frames that the camera cannot tel
   38 frames called GO), while its seed-7 agreement is 88.2 / 94.0 / 85.5%.
 - CN's last 0.6 m: the robot is still on cement, the camera (nearest ground 0.67 m ahead) sees
   only grass, and the only difference from the GN frames after the change is how far the
-  blue bins ahead and behind are (16 such frames of seed 7's 86 CN frames).
+  blue bins ahead and behind are: in CN's last 11 of seed 7's 86 frames no ground in view
+  (0.67–3 m ahead, walls occluding) is cement. How many of them a model gets right changes
+  from run to run, and with it CN's recall (84–94% above; 90% allows 8 errors).
 Before the scan was pooled ahead and behind apart and the refit on every frame, seeds 0 / 1 / 2
 gave VG 95.1 / 94.2 / 93.2% agreement and a lowest recall of 82.6 / 81.0 / 80.5%: the
 validation blocks and their guards keep, wherever they fall, the frames next to a context
@@ -32,11 +37,12 @@ change out of training. Until the course's GH and CN regions reached the terrain
 0.5 m slivers of GO and CO between them held 40 of VG's 55 errors on the seed-7 demo.
 V's validation figure is the held-out model's with or without the refit, so V is trained here
 without it (the test's time; the recall target is VG's), and its other-demo figure is the held-out
-model's. Training is deterministic on one machine, not across CPUs or memory layouts (V's
-seed-0 validation: 90.2% on the machine of an earlier stop, 92.7% here, 87.8% channels-last).
+model's. Training is deterministic on one machine and thread count, not across CPUs, thread
+counts or memory layouts (V's seed-0 validation: 87.8–92.7% in the runs above, 90.2% on the
+machine of an earlier stop).
 The bounds leave room for that: VG's validation bound is the issue's 95%, the others are below
-what vagn achieves. Against the issue: VG's 95% is met; V's 90% is met or missed by a few
-frames depending on the floating point; VG's 90% recall on the other demo is missed at CN's end.
+what vagn achieves. Against the issue: VG's 95% is met; V's 90% and VG's 90% recall on the
+other demo (at CN's end) are met or missed by a few frames depending on the floating point.
 """
 
 from __future__ import annotations
