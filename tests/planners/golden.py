@@ -1,4 +1,5 @@
-"""Loading ROS's own answers (shared/data/planner_golden) and comparing a PlanResult to them."""
+"""Loading ROS's own answers (tests/data/planner_golden, see its README) and comparing a
+PlanResult to them."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from typing import Any
 
 from vagn.planners.result import PlanResult
 
-GOLDEN = Path(__file__).resolve().parents[3] / "shared" / "data" / "planner_golden"
+#: ROS Noetic's answers, kept in the repository beside the tests (found from this file, not the
+#: working directory)
+GOLDEN = Path(__file__).resolve().parents[1] / "data" / "planner_golden"
 
 
 def golden_cases(planner: str) -> list[dict[str, Any]]:

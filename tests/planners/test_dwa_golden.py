@@ -1,4 +1,4 @@
-"""ROS Noetic's own dwa_local_planner answers (shared/data/planner_golden), reproduced case by case."""
+"""ROS Noetic's own dwa_local_planner answers (tests/data/planner_golden), reproduced case by case."""
 
 from __future__ import annotations
 
