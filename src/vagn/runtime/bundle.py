@@ -37,7 +37,9 @@ import yaml
 
 import vagn
 from vagn.errors import VagnError
+from vagn.runtime.bundle_readme import render
 from vagn.runtime.library_file import Number, RuntimeLibrary, load_library
+from vagn.runtime.parameter_sets import Clamp, ParameterSet
 from vagn.runtime.ros_params import (
     PLANNER_NAMESPACES,
     CfgParam,
@@ -64,7 +66,8 @@ NAV2_DEFAULT = "nav2/default.yaml"
 CONTEXT_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 IGNORED = ("__pycache__",)  #: folders Python may add under python/ when the node runs
 
-#: Nav2's DWB (dwa.md §8): DWAPlannerROS name → FollowPath parameters and the factor applied
+#: Nav2's DWB (docs/dwa_local_planner.md §8): DWAPlannerROS name → FollowPath parameters and the
+#: factor applied
 NAV2_MAP = {
     "max_vel_x": (("max_vel_x", 1.0),), "min_vel_x": (("min_vel_x", 1.0),),
     "max_vel_y": (("max_vel_y", 1.0),), "min_vel_y": (("min_vel_y", 1.0),),
@@ -90,25 +93,6 @@ NAV2_CRITICS = ["RotateToGoal", "Oscillation", "BaseObstacle", "GoalAlign", "Pat
                 "PathDist", "GoalDist"]
 NAV2_GENERATORS = {True: "dwb_plugins::LimitedAccelGenerator",
                    False: "dwb_plugins::StandardTrajectoryGenerator"}
-
-
-class Clamp(NamedTuple):
-    set: str  #: "default", a context name or "base"
-    parameter: str
-    value: Any
-    clamped_to: Any
-    limit: str  #: which limit: robot.max_vel_x_mps, or the server's range
-
-    def describe(self) -> str:
-        return (f"{self.set}: {self.parameter} {self.value:g} → {self.clamped_to:g} "
-                f"({self.limit})")
-
-
-class ParameterSet(NamedTuple):
-    """One set as the robot's servers receive it."""
-
-    planner: Dict[str, Number]
-    inflation: Dict[str, Number]
 
 
 class RuntimeSettings:
@@ -257,8 +241,6 @@ def export_bundle(library: Union[str, Path], model: Union[str, Path], out: Union
         runtime = _runtime_document(lib, config, meta.modality, context_files, model_keys)
         _write_yaml(tmp / RUNTIME, runtime)
         _copy_runtime_code(tmp / "python")
-        from vagn.runtime.bundle_readme import render
-
         (tmp / README).write_text(render(lib, meta, sets, base, clamped, config, runtime,
                                          library, model))
         files = _hash_tree(tmp)
@@ -376,7 +358,8 @@ def ros1_document(lib: RuntimeLibrary, pset: ParameterSet) -> Dict[str, Any]:
 def nav2_document(lib: RuntimeLibrary, pset: ParameterSet, base: Dict[str, Any],
                   config: Config) -> Dict[str, Any]:
     """A Nav2 parameter file: DWB's FollowPath and the local costmap's inflation layer, from a
-    dwa_local_planner set, its fixed parameters and DWAPlanner's defaults (dwa.md §8)."""
+    dwa_local_planner set, its fixed parameters and DWAPlanner's defaults
+    (docs/dwa_local_planner.md §8)."""
     cfg = planner_table("dwa_local_planner")
     values: Dict[str, Any] = {n: p.default for n, p in cfg.items()}
     values.update(base.get(lib.namespace, {}))

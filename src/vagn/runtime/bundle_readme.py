@@ -9,8 +9,8 @@ import vagn
 
 if TYPE_CHECKING:
     from vagn.config import Config
-    from vagn.runtime.bundle import Clamp, ParameterSet
     from vagn.runtime.library_file import RuntimeLibrary
+    from vagn.runtime.parameter_sets import Clamp, ParameterSet
 
 NO_DWB = (
     "No Nav2 files: this library was tuned for `base_local_planner/TrajectoryPlannerROS`, and "

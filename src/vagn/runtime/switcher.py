@@ -23,7 +23,7 @@ from typing import Any, Callable, Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from vagn.runtime.bundle import ParameterSet
+from vagn.runtime.parameter_sets import ParameterSet
 from vagn.runtime.predictor import ContextPredictor, Decision
 
 Log = Callable[[str, str], None]  #: (level "info" | "warn" | "error", message)
