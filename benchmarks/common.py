@@ -1,4 +1,4 @@
-"""Benchmark helpers: timing and DESIGN.md's JSON figure lines."""
+"""Benchmark helpers: timing and the JSON figure lines of docs/design.md §6."""
 
 from __future__ import annotations
 

@@ -132,7 +132,7 @@ def info(path: Annotated[Path, typer.Argument(help="a bag, or a demo directory")
 @app.command("plan-case")
 def plan_case(
     cases: Annotated[
-        Path, typer.Argument(help="JSON Lines, one planning case a line (specs/plan_case.md)")
+        Path, typer.Argument(help="JSON Lines, one planning case a line (docs/plan_case.md)")
     ],
     no_trajectories: Annotated[
         bool, typer.Option("--no-trajectories", help="leave the per-sample list out")

@@ -1,10 +1,10 @@
-"""A slow, obvious model of dwa_local_planner, written straight from shared/specs/dwa.md.
+"""A slow, obvious model of dwa_local_planner, written straight from docs/dwa_local_planner.md.
 
 One trajectory at a time, one point at a time, plain Python loops: the check on the vectorised
 `vagn.planners.dwa`. It shares only the case parsing (costmap, inflation, footprint) and the
 Bresenham walk with it; the plan handling, sampling, rollouts, MapGrid and critics are written
-again here from the spec's sections (cited as §n). Where the spec simplifies ROS, ROS wins, and
-the comment says so.
+again here from that page's sections (cited as §n). Where the page simplifies ROS, ROS wins,
+and the comment says so.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def sqdist(a: Sequence[float], b: Sequence[float]) -> float:
 
 
 def through_quaternion(yaw: float) -> float:
-    """§3.3.5: a yaw (or an angular velocity) sent through a tf2 quaternion and read back."""
+    """§3.3, item 5: a yaw (or an angular velocity) sent through a tf2 quaternion and read back."""
     z, w = math.sin(yaw / 2), math.cos(yaw / 2)
     return math.atan2(2 * (w * z), w * w - z * z)
 
@@ -253,7 +253,7 @@ def rollout(
                 toward(vy, v[1], acc[1], dt),
                 toward(vth, v[2], acc[2], dt),
             )
-        # the spec writes −vy·sinθ; ROS computes vy·cos(π/2 + θ), which rounds differently
+        # the page writes −vy·sinθ; ROS computes vy·cos(π/2 + θ), which rounds differently
         nx = x + (v[0] * math.cos(th) + v[1] * math.cos(math.pi / 2 + th)) * dt
         ny = y + (v[0] * math.sin(th) + v[1] * math.sin(math.pi / 2 + th)) * dt
         x, y, th = f32(nx), f32(ny), f32(th + v[2] * dt)

@@ -1,4 +1,5 @@
-"""The worked examples of shared/specs/dwa.md §9, as unit tests of the dwa_local_planner model."""
+"""The worked examples of docs/dwa_local_planner.md §9, as unit tests of the dwa_local_planner
+model."""
 
 from __future__ import annotations
 

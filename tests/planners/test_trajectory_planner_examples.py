@@ -1,4 +1,4 @@
-"""The worked numeric examples of specs/trajectory_planner.md §11 as unit tests."""
+"""The worked numeric examples of docs/trajectory_planner.md §11 as unit tests."""
 
 from __future__ import annotations
 

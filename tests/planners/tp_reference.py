@@ -1,4 +1,4 @@
-"""A slow, obvious TrajectoryPlanner written straight from specs/trajectory_planner.md: plain
+"""A slow, obvious TrajectoryPlanner written straight from docs/trajectory_planner.md: plain
 loops, one trajectory and one point at a time. The fast model is checked against it."""
 
 from __future__ import annotations

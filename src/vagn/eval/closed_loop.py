@@ -622,7 +622,7 @@ class MoveBaseConfig:
 
 @dataclass
 class PlannerFlags:
-    """TrajectoryPlanner's state kept from one findBestPath to the next (spec §7): the
+    """TrajectoryPlanner's state kept from one findBestPath to the next (docs/trajectory_planner.md §7): the
     in-place rotation flags, the pose they were set at, and the escape (backup) mode. ROS's
     strafe flags are left out: only a holonomic robot sets them, and the compiled kernel does
     not handle holonomic_robot."""
@@ -731,7 +731,7 @@ class PlannerController:
 
     State carried from cycle to cycle, as on the robot (cleared by `reset`): the local
     costmap, the plan's pruned start, TrajectoryPlanner's stuck/rotating/escape flags
-    (`flags`, spec §7; shared by all sets: dynamic_reconfigure leaves them alone) and
+    (`flags`, docs/trajectory_planner.md §7; shared by all sets: dynamic_reconfigure leaves them alone) and
     move_base's reaction to failed cycles (`move_base`: replanning from the robot's pose with
     the simulator's global planner on the static map, patience, abort). `counts` tallies
     failed cycles, replans, backups and escapes of the episode."""

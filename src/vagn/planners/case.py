@@ -1,4 +1,4 @@
-"""One local-planning situation (`vagn plan-case`, specs/plan_case.md) and its costmap."""
+"""One local-planning situation (`vagn plan-case`, docs/plan_case.md) and its costmap."""
 
 from __future__ import annotations
 

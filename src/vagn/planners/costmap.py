@@ -2,7 +2,7 @@
 
 Cost values follow costmap_2d's cost_values.h. Inflation uses scipy's exact Euclidean distance
 transform between cell centres; costmap_2d's own wavefront matches it except in rare corner cases
-(specs/dwa.md §5), which the golden tests would show.
+(docs/dwa_local_planner.md §5), which the golden tests would show.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 This module owns the DWA parameter set (`DwaParams`: DWAPlanner.cfg names, defaults and clamping)
 and `plan_dwa`, which answers what DWAPlannerROS would command for one `PlanCase`, following
-`shared/specs/dwa.md`:
+`docs/dwa_local_planner.md`:
 
 1. the global plan is cut to the part near the robot (transformGlobalPlan; prunePlan when
    `prune_plan` is set), and the critics are set up from it as updatePlanAndLocalCosts does: the
@@ -601,9 +601,10 @@ def _stop_rotate(
     vel: np.ndarray,
     goal_yaw: float,
 ) -> PlanResult:
-    """LatchedStopRotateController (spec §7), from a fresh state (not yet rotating): within the
-    yaw tolerance command 0; still moving, brake with the acceleration limits; stopped, turn
-    toward the goal's yaw. A command whose trajectory is invalid becomes 0 and the cycle fails."""
+    """LatchedStopRotateController (docs/dwa_local_planner.md §7), from a fresh state (not yet
+    rotating): within the yaw tolerance command 0; still moving, brake with the acceleration
+    limits; stopped, turn toward the goal's yaw. A command whose trajectory is invalid becomes 0
+    and the cycle fails."""
     error = shortest_angular_distance(float(case.pose[2]), goal_yaw)
     if abs(error) <= p.yaw_goal_tolerance:
         return PlanResult(True, (0.0, 0.0, 0.0), 0.0, -1, [])

@@ -775,7 +775,7 @@ PHASE_NONE = 0  #: no plan (transformed and pruned plan empty): nothing ran, com
 PHASE_FORWARD = 1  #: phase F (info[1]: its cost)
 PHASE_ROTATE = 2  #: phase R
 PHASE_BACKUP = 3  #: phase B (info[1]: the backup's cost, −2 = failure, −1 already replaced by 1)
-PHASE_GOAL = 4  #: goal handling (§8): findBestPath was not run here
+PHASE_GOAL = 4  #: goal handling (docs/trajectory_planner.md §8): findBestPath was not run here
 
 
 @_jit
@@ -796,7 +796,7 @@ def _plan_core(
     bar_positive: bool,
     info: np.ndarray,
 ) -> None:
-    """`_plan_one` with TrajectoryPlanner's persistent state as inputs (spec §7): `escaping`
+    """`_plan_one` with TrajectoryPlanner's persistent state as inputs (docs/trajectory_planner.md §7): `escaping`
     skips phase F; `bar_negative` (ROS's stuck_left) and `bar_positive` (stuck_right) forbid
     phase R's samples of that sign. Which phase chose the command goes to info[0] (PHASE_*),
     its cost to info[1]. With all three False this is `_plan_one` exactly."""
@@ -1536,7 +1536,7 @@ def plan_cycle(
     stuck_right: bool = False,
 ) -> CycleResult:
     """One TrajectoryPlannerROS cycle on `step` with the planner's persistent flags as they stand
-    (spec §7): `escaping` skips phase F, `stuck_left` bars phase R's negative samples and
+    (docs/trajectory_planner.md §7): `escaping` skips phase F, `stuck_left` bars phase R's negative samples and
     `stuck_right` its positive ones (ROS's naming). With the flags all False the command is
     `replay_fast`'s. The caller keeps and updates the flags (`vagn.eval.closed_loop`)."""
     sf, si, fp = _static(step)

@@ -1,14 +1,14 @@
 """base_local_planner's TrajectoryPlanner (TrajectoryPlannerROS), ROS1 Noetic, as a model.
 
-It follows `shared/specs/trajectory_planner.md`: one control cycle from a fresh planner state
+It follows `docs/trajectory_planner.md`: one control cycle from a fresh planner state
 (no oscillation, stuck, rotating or escape flags, no latched goal), the way move_base would run
 it on the given costmap, plan, pose and odometry. Within a cycle every sample's rollout is
 computed at once with numpy; the choice between samples follows ROS's phase rules exactly.
 
 `meter_scoring`: ROS scales path/goal_distance_bias by the costmap resolution only if an
-uninitialised member happens to be set (spec §1), so the model makes it explicit:
-`meter_scoring_applied` (default: the `meter_scoring` parameter, else True, as the Jackal
-configuration asks for meter scoring).
+uninitialised member happens to be set (docs/trajectory_planner.md §1), so the model makes it
+explicit: `meter_scoring_applied` (default: the `meter_scoring` parameter, else True, as the
+Jackal configuration asks for meter scoring).
 """
 
 from __future__ import annotations
@@ -383,8 +383,9 @@ class TrajectoryPlannerModel:
     def _at_goal(
         self, goal: np.ndarray, grids: tuple[np.ndarray, np.ndarray], plan: np.ndarray
     ) -> PlanResult:
-        """Goal handling (spec §8), from a fresh state (not yet rotating to the goal): stop, or
-        once stopped rotate toward the goal's yaw; each command only if its rollout is valid."""
+        """Goal handling (docs/trajectory_planner.md §8), from a fresh state (not yet rotating
+        to the goal): stop, or once stopped rotate toward the goal's yaw; each command only if its
+        rollout is valid."""
         p, c = self.p, self.case
         yaw_error = shortest_angular_distance(c.pose[2], float(goal[2]))
         if abs(yaw_error) <= p.yaw_goal_tolerance:

@@ -7,9 +7,9 @@ inflation layer (`/move_base/local_costmap/<plugin name>` from `costmap_2d/cfg/I
 Each server clamps every value it receives to its description's range and refuses unknown names.
 
 These tables give those descriptions — the real names, types, defaults and ranges of ROS Noetic
-(see shared/specs/trajectory_planner.md §1 and dwa.md §1.1) — so that `vagn export` clamps as the
-robot would, `vagn bundle-check` refuses names the robot does not know, and tests can stand up
-servers that behave like move_base's (`reconfigure_type` builds the object that
+(see docs/trajectory_planner.md §1 and docs/dwa_local_planner.md §1.1) — so that `vagn export`
+clamps as the robot would, `vagn bundle-check` refuses names the robot does not know, and tests
+can stand up servers that behave like move_base's (`reconfigure_type` builds the object that
 `dynamic_reconfigure.server.Server` reads in place of a catkin-generated config module).
 """
 

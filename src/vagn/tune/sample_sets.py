@@ -5,11 +5,12 @@ max_vel_theta and vtheta_samples, how close the best possible choice among Traje
 sampled commands could come to the demonstrated commands — whatever path_distance_bias,
 goal_distance_bias, occdist_scale and inflation_radius are.
 
-Why: the planner sends one of its samples (spec §2: `cmd_vel` is the sample, not the ramped
-velocity), and which samples exist is fixed by the dynamic window (odometry, acceleration limits,
-max_vel_x, max_vel_theta, the goal's distance) and the two counts (spec §4); the weights only
-pick among them. So the distance from a step's demonstrated command to the nearest sample is a
-lower bound on that step's error, and its mean over the steps a lower bound on the loss. In
+Why: the planner sends one of its samples (docs/trajectory_planner.md §2: `cmd_vel` is the
+sample, not the ramped velocity), and which samples exist is fixed by the dynamic window
+(odometry, acceleration limits, max_vel_x, max_vel_theta, the goal's distance) and the two
+counts (docs/trajectory_planner.md §4); the weights only pick among them. So the distance from
+a step's demonstrated command to the nearest sample is a lower bound on that step's error, and
+its mean over the steps a lower bound on the loss. In
 (max_vel_theta, vtheta_samples) and (max_vel_x, vx_samples) the loss is a two-dimensional needle
 — the samples move with both, and the right weights pay off only once the demonstrated commands
 are among them — which neither CMA-ES nor a one-parameter sweep finds; the bound finds it by
@@ -104,7 +105,7 @@ class SampleSetBound:
 
     def _speeds(self, mvx: np.ndarray, nvx: np.ndarray) -> np.ndarray:
         """C×N: the distance from each demonstrated speed to phase F's nearest sampled speed."""
-        # spec §4's window: the goal's distance caps max_vel_x
+        # docs/trajectory_planner.md §4's window: the goal's distance caps max_vel_x
         vx_max = np.maximum(np.minimum(np.minimum(mvx, self.vmax_goal), self.vx_hi), self.min_vel_x)
         vx_min = np.broadcast_to(self.vx_lo, vx_max.shape)
         with np.errstate(divide="ignore", invalid="ignore"):
