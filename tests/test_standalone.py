@@ -51,18 +51,26 @@ CITATION = re.compile(r"(?:\bdocs/([\w-]+\.md)`?\s*)?§\s*(\d+(?:\.\d+)*)")
 HEADING = re.compile(r"^#{1,6}\s+(\d+(?:\.\d+)*)[.\s]", re.MULTILINE)
 
 
+#: what a checkout holds besides the repository's own files (.gitignore's folders, and git's)
+NOT_THE_REPOSITORY = {".git", ".venv", "runs", "build", "dist", "__pycache__", ".pytest_cache",
+                      ".mypy_cache", ".ruff_cache"}
+
+
 @cache
 def repository_files() -> tuple[Path, ...]:
     """What a clone holds: the tracked files and the new ones not ignored (so that a file is
-    checked before it is committed)."""
+    checked before it is committed); outside a git checkout (an unpacked archive), every file
+    but the ignored folders'."""
     try:
         out = subprocess.run(
             ["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
             capture_output=True, check=True, timeout=60,
         ).stdout
+        paths = [ROOT / name for name in out.decode().split("\0") if name]
     except (OSError, subprocess.CalledProcessError):
-        pytest.skip("not a git checkout: the repository's file list is unknown")
-    paths = (ROOT / name for name in out.decode().split("\0") if name)
+        paths = [p for p in ROOT.rglob("*")
+                 if not any(part in NOT_THE_REPOSITORY or part.endswith(".egg-info")
+                            for part in p.relative_to(ROOT).parts)]
     return tuple(sorted(p for p in paths if p.is_file()))
 
 
