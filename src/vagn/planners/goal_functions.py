@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from vagn.ingest.plan import clip_windows
 from vagn.planners.costmap import Grid
+from vagn.planners.plan import clip_windows
 
 
 def transform_global_plan(plan: np.ndarray, x: float, y: float, grid: Grid) -> np.ndarray:
