@@ -52,6 +52,7 @@ local_costmap:                     # move_base's local costmap (rolling window)
   cost_scaling_factor: 10.0        # inflation layer
   inflation_radius_m: 0.30         # used when inflation_radius is not tuned
   inflation_layer: inflater_layer  # the inflation plugin's name on the robot
+  obstacle_layer: obstacles_layer  # the obstacle plugin's name (the costmap resets match it)
 
 sim:                               # the built-in simulator (vagn simulate, vagn evaluate)
   physics_rate_hz: 100.0
@@ -115,6 +116,37 @@ planner:                           # the local planner that is tuned, replayed a
     sim_granularity: 0.05
     angular_sim_granularity: 0.05
     controller_frequency: 20.0
+
+move_base:                         # move_base around the local planner (vagn.planners.move_base)
+  controller_frequency: 20.0       # Hz           (values: Jackal/BARN move_base_params.yaml)
+  controller_patience_s: 15.0      # failed control cycles this long: recoveries
+  planner_frequency: 20.0          # Hz (the simulator's plan stands for its replanning)
+  planner_patience_s: 5.0          # failed global planning this long: recoveries
+  max_planning_retries: -1         # -1: no limit (ROS default; BARN leaves it)
+  oscillation_timeout_s: 0.0       # 0: off
+  oscillation_distance_m: 0.5
+  recovery_behavior_enabled: true  # conservative reset, rotation, aggressive reset, rotation
+  clearing_rotation_allowed: true
+  conservative_reset_dist_m: 3.0   # ROS default (BARN leaves it)
+  circumscribed_radius_m: 0.46     # move_base's ~local_costmap/circumscribed_radius (ROS
+                                   # default; BARN leaves it): aggressive_reset keeps 4× it
+  conservative_reset:              # ClearCostmapRecovery, ROS defaults (BARN leaves them):
+    layer_names: [obstacles]       # not the Jackal's obstacles_layer, so nothing is cleared
+    invert_area_to_clear: false
+    force_updating: false
+    affected_maps: both
+  aggressive_reset:
+    layer_names: [obstacles]
+    invert_area_to_clear: false
+    force_updating: false
+    affected_maps: both
+  rotate_recovery:                 # RotateRecovery, ROS defaults; its velocity limits and
+    sim_granularity_rad: 0.017     # yaw tolerance come from the planner section, as launched
+    frequency: 20.0
+
+harness:                           # vagn evaluate's own rules (not move_base's)
+  stall_timeout_s: 15.0            # a robot within stall_distance_m of one spot this long
+  stall_distance_m: 0.05           # is given up on (timeout, flagged stalled)
 
 tune:                              # CMA-ES per context (Eq. 1)
   free: null                       # null: all eight (max_vel_x, max_vel_theta, vx_samples,

@@ -123,6 +123,9 @@ class LocalCostmapConfig:
     inflation_layer: str = (
         "inflater_layer"  #: the plugin's name on the robot (Jackal: inflater_layer)
     )
+    #: the obstacle layer plugin's name on the robot (Jackal: obstacles_layer): the costmap
+    #: resets of move_base's recoveries clear a layer only when its name is in their layer_names
+    obstacle_layer: str = "obstacles_layer"
 
     @property
     def plan_clip_radius_m(self) -> float:
@@ -288,6 +291,99 @@ class PlannerConfig:
             raise VagnError(f"{where}: planner.{self.name}: {err.message}") from None
 
 
+AFFECTED_MAPS = ("local", "global", "both")
+
+
+@dataclass(frozen=True)
+class ClearCostmapRecoveryConfig:
+    """clear_costmap_recovery/ClearCostmapRecovery's own parameters (~/<name>/...), ROS's
+    defaults. Its reset_distance is not here: for the default recoveries move_base sets it
+    itself (conservative_reset_dist_m; 4 × circumscribed_radius_m)."""
+
+    #: the layers cleared, matched against each plugin's name after its last '/': ROS's default
+    #: ["obstacles"] does not name the Jackal's "obstacles_layer", so there nothing is cleared
+    layer_names: tuple[str, ...] = ("obstacles",)
+    invert_area_to_clear: bool = False  #: clear inside the square instead of outside it
+    force_updating: bool = False  #: update the costmap at once, not at its next update
+    affected_maps: str = "both"  #: local, global or both
+
+    def validate(self, where: str, key: str) -> None:
+        if self.affected_maps not in AFFECTED_MAPS:
+            raise VagnError(f"{where}: move_base.{key}.affected_maps must be one of "
+                            f"{', '.join(AFFECTED_MAPS)}, got '{self.affected_maps}'")
+
+
+@dataclass(frozen=True)
+class RotateRecoveryConfig:
+    """rotate_recovery/RotateRecovery's own parameters (~/rotate_recovery/...), ROS's defaults.
+    Its velocity limits and tolerance it reads from ~/TrajectoryPlannerROS (the planner
+    section, as move_base was launched: see `vagn.planners.recovery`)."""
+
+    sim_granularity_rad: float = 0.017  #: the footprint check's step over the turn left
+    frequency: float = 20.0  #: Hz: velocity commands while it turns
+
+    def validate(self, where: str) -> None:
+        if self.sim_granularity_rad <= 0 or self.frequency <= 0:
+            raise VagnError(f"{where}: move_base.rotate_recovery.sim_granularity_rad and "
+                            "frequency must be positive")
+
+
+@dataclass(frozen=True)
+class MoveBaseConfig:
+    """move_base's own parameters (ROS names, with units), as the Jackal/BARN
+    move_base_params.yaml sets them; where it leaves one, ROS Noetic's default. What they do
+    in the closed loop is `vagn.planners.move_base`."""
+
+    controller_frequency: float = 20.0  #: Hz: executeCycle's rate
+    controller_patience_s: float = 15.0  #: failed control cycles this long: recoveries
+    planner_frequency: float = 20.0  #: Hz (ROS default 0: plan only when asked to)
+    planner_patience_s: float = 5.0  #: failed global planning this long: recoveries
+    max_planning_retries: int = -1  #: failed plans allowed before recoveries; -1: no limit
+    oscillation_timeout_s: float = 0.0  #: 0: off; else not moving oscillation_distance_m ...
+    oscillation_distance_m: float = 0.5  #: ... for this long starts the recoveries
+    recovery_behavior_enabled: bool = True  #: false: abort at once when the patience is spent
+    clearing_rotation_allowed: bool = True  #: false: the default recoveries do not rotate
+    conservative_reset_dist_m: float = 3.0  #: conservative_reset keeps this square around the robot
+    #: move_base's own ~local_costmap/circumscribed_radius parameter (not the footprint's):
+    #: aggressive_reset keeps a square of 4 × this around the robot
+    circumscribed_radius_m: float = 0.46
+    conservative_reset: ClearCostmapRecoveryConfig = field(
+        default_factory=ClearCostmapRecoveryConfig)
+    aggressive_reset: ClearCostmapRecoveryConfig = field(
+        default_factory=ClearCostmapRecoveryConfig)
+    rotate_recovery: RotateRecoveryConfig = field(default_factory=RotateRecoveryConfig)
+
+    def validate(self, where: str) -> None:
+        if self.controller_frequency <= 0 or self.planner_frequency < 0:
+            raise VagnError(f"{where}: move_base.controller_frequency must be positive and "
+                            "planner_frequency ≥ 0")
+        for name in ("controller_patience_s", "planner_patience_s", "oscillation_timeout_s",
+                     "oscillation_distance_m", "conservative_reset_dist_m",
+                     "circumscribed_radius_m"):
+            if getattr(self, name) < 0:
+                raise VagnError(f"{where}: move_base.{name} must be ≥ 0")
+        self.conservative_reset.validate(where, "conservative_reset")
+        self.aggressive_reset.validate(where, "aggressive_reset")
+        self.rotate_recovery.validate(where)
+
+
+@dataclass(frozen=True)
+class HarnessConfig:
+    """The evaluation harness's own rules around a closed-loop trial (`vagn evaluate`): not
+    move_base's, nor the robot's. A robot whose centre has stayed within `stall_distance_m` of
+    one spot for `stall_timeout_s` is given up on (the trial ends as a timeout, flagged
+    stalled), which saves simulating the rest of a trial that will not finish."""
+
+    stall_timeout_s: float | None = 15.0  #: None: never given up on before the time limit
+    stall_distance_m: float = 0.05
+
+    def validate(self, where: str) -> None:
+        if self.stall_timeout_s is not None and self.stall_timeout_s <= 0:
+            raise VagnError(f"{where}: harness.stall_timeout_s must be positive (or null)")
+        if self.stall_distance_m < 0:
+            raise VagnError(f"{where}: harness.stall_distance_m must be ≥ 0")
+
+
 @dataclass(frozen=True)
 class TuneConfig:
     """CMA-ES per context (Eq. 1): which parameters, their boxes, the loss weights, the budget."""
@@ -424,6 +520,8 @@ class Config:
     local_costmap: LocalCostmapConfig = field(default_factory=LocalCostmapConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    move_base: MoveBaseConfig = field(default_factory=MoveBaseConfig)
+    harness: HarnessConfig = field(default_factory=HarnessConfig)
     tune: TuneConfig = field(default_factory=TuneConfig)
     context: ContextConfig = field(default_factory=ContextConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
@@ -450,6 +548,8 @@ class Config:
         config.ingest.validate(where)
         config.sim.validate(where)
         config.planner.validate(where, config.robot)
+        config.move_base.validate(where)
+        config.harness.validate(where)
         config.tune.validate(where, config.planner.name)
         config.context.validate(where)
         config.runtime.validate(where)
