@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 from pathlib import Path
@@ -378,9 +379,10 @@ def test_a_failed_cycle_replans_from_the_robot() -> None:
     v, _ = ctl.command(sim.step(0.0, 0.0).observation, 0.05, far)  # the new plan is used
     assert v > 0 and ctl.counts["failed_cycles"] == 1
     assert ctl.command(obs, 0.1, sim.plan)[0] > 0  # a newly published plan wins again
-    # without replanning, move_base gives up after controller_patience (BARN: no recoveries)
-    stuck = PlannerController(CFG, needs_images=False, move_base=cl.MoveBaseConfig(
-        controller_patience_s=0.5, replan_on_failure=False))
+    # a global planner that only finds the far plan: every cycle fails and replans; past
+    # controller_patience move_base goes to CLEARING, and without recoveries it aborts there
+    stuck = PlannerController(CFG, needs_images=False, move_base=dataclasses.replace(
+        CFG.move_base, controller_patience_s=0.5, recovery_behavior_enabled=False))
 
     class FarPlan:
         def __init__(self, inner: PlannerController) -> None:
@@ -389,10 +391,62 @@ def test_a_failed_cycle_replans_from_the_robot() -> None:
         def __getattr__(self, name: str) -> object:
             return getattr(self.inner, name)
 
+        def reset(self, trial_seed: int) -> None:
+            self.inner.reset(trial_seed)
+
+        def attach(self, simulator: Simulator) -> None:
+            self.inner.move_base.global_planner = lambda x, y: far
+
         def command(self, o: Observation, t: float, plan: np.ndarray) -> tuple[float, float]:
             return self.inner.command(o, t, far)
 
     t = run_trial(COURSE, CFG, FarPlan(stuck), seed=0, time_limit_s=5.0)
     assert t.outcome == "timeout" and t.meta["aborted"] is True
-    assert t.duration_s == pytest.approx(0.55) and t.meta["replans"] == 0
+    # cycles at 0, 0.05, ..., 0.5 fail within the patience and replan; 0.55 is past it
+    # (CLEARING), 0.6 aborts
+    assert t.duration_s == pytest.approx(0.6) and t.meta["replans"] == 11
+    assert t.meta["failed_cycles"] == 12 and t.meta["recovery_log"] == []
+    assert "valid control" in t.meta["abort_reason"]
     assert np.abs(t.commands).max() == 0.0
+
+
+def test_move_base_recovers_in_place_before_it_gives_up() -> None:
+    """The real planner, a plan it cannot reach, the BARN move_base (recoveries on): past
+    controller_patience the default recoveries run in the simulator — the rotations turn the
+    robot in place, the costmap resets clear nothing on the Jackal's layer — then it aborts."""
+    far_plan: list[np.ndarray] = []
+
+    class Unreachable:
+        def __init__(self, inner: PlannerController) -> None:
+            self.inner, self.needs_images, self.name = inner, False, "unreachable"
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(self.inner, name)
+
+        def reset(self, trial_seed: int) -> None:
+            self.inner.reset(trial_seed)
+
+        def attach(self, simulator: Simulator) -> None:
+            far_plan.append(simulator.plan + [0.0, 20.0, 0.0])
+            self.inner.move_base.global_planner = lambda x, y: far_plan[0]
+
+        def command(self, o: Observation, t: float, plan: np.ndarray) -> tuple[float, float]:
+            return self.inner.command(o, t, far_plan[0])
+
+    ctl = PlannerController(CFG, needs_images=False, move_base=dataclasses.replace(
+        CFG.move_base, controller_patience_s=0.5))
+    t = run_trial(COURSE, CFG, Unreachable(ctl), seed=0, time_limit_s=30.0)
+    assert t.outcome == "timeout" and t.meta["aborted"] is True
+    log = t.meta["recovery_log"]
+    assert [e["name"] for e in log] == ["conservative_reset", "rotate_recovery",
+                                        "aggressive_reset", "rotate_recovery"]
+    assert {e["trigger"] for e in log} == {"CONTROLLING_R"}
+    assert all(e["cleared_cells"] == 0 for e in log)
+    assert t.meta["recoveries"] == 4
+    turning = t.commands[:, 1] > 0
+    assert np.all(t.commands[:, 0] == 0.0) and turning.sum() > 2 * 70
+    w = t.commands[turning, 1]  # sqrt(2 · 20 · left) within [0.314, 1.57]: the launch values
+    assert w.max() == pytest.approx(1.57) and w.min() >= 0.314 and np.median(w) == 1.57
+    yaw = np.unwrap(t.poses[:, 2])
+    assert yaw[-1] - yaw[0] > 4 * math.pi - 0.5  # two whole turns
+    assert np.hypot(*(t.poses[:, :2] - t.poses[0, :2]).T).max() < 0.05  # on the spot

@@ -44,7 +44,6 @@ from vagn.tune.library import Library
 
 START_JITTER_M = 0.05
 START_JITTER_RAD = 0.05
-STALL_TIMEOUT_S = 15.0  # a robot that has not moved 5 cm for this long is given up on
 
 Progress = Callable[[str, int, int], None]  # method, trials done, trials
 
@@ -170,7 +169,9 @@ def _one(task: tuple[str, Any, Course, Config, int, float]) -> Trial:
     name, controller, course, config, trial_seed, limit = task
     return run_trial(course, config, controller, trial_seed, time_limit_s=limit,
                      start_jitter_m=START_JITTER_M, start_jitter_rad=START_JITTER_RAD,
-                     method=name, stall_timeout_s=STALL_TIMEOUT_S)
+                     method=name,  # the harness's stall rule (not move_base's):
+                     stall_timeout_s=config.harness.stall_timeout_s,
+                     stall_distance_m=config.harness.stall_distance_m)
 
 
 def _init_worker() -> None:

@@ -1,2 +1,3 @@
 """Planner models faithful to ROS Noetic's TrajectoryPlannerROS (dwa mode) and dwa_local_planner,
-their shared local costmap machinery, and their parameter spaces."""
+their shared local costmap machinery, their parameter spaces, and the move_base loop around
+them (`vagn.planners.move_base`: the closed loop every world drives)."""

@@ -93,12 +93,42 @@ class RollingObstacleLayer:
         self._clear_rays(grid, sensor_xyz, pts)
         self._mark(grid, sensor_xyz, pts)
         self._clear_footprint(grid, robot_pose, footprint)
+        return self.window()
+
+    def clear_area(self, x: float, y: float, reset_distance_m: float, invert: bool = False) -> int:
+        """costmap_2d's CostmapLayer::clearArea as ClearCostmapRecovery::clearMap calls it: the
+        square of side `reset_distance_m` centred on (x, y) is kept and every other cell of the
+        window is cleared (`invert`: the square's inside is cleared instead). The square's
+        corners go to cells with worldToMapNoBounds (truncation toward zero, no bounds) and a
+        cell is inside when start < cell < end on both axes (strictly: the corner cells' rows
+        and columns count as outside). A cleared cell becomes NO_INFORMATION in the layer, which
+        the master grid (no unknown-space tracking, the Jackal's) takes as free: here, not
+        lethal. The number of lethal cells cleared."""
+        sx_w = x - reset_distance_m / 2.0
+        sy_w = y - reset_distance_m / 2.0
+        ex_w, ey_w = sx_w + reset_distance_m, sy_w + reset_distance_m
+        start_x, start_y = (int((v - o) / self.res) for v, o in
+                            ((sx_w, self.origin_x), (sy_w, self.origin_y)))
+        end_x, end_y = (int((v - o) / self.res) for v, o in
+                        ((ex_w, self.origin_x), (ey_w, self.origin_y)))
+        cols = np.arange(self.size_x)
+        rows = np.arange(self.size_y)
+        inside = (((rows > start_y) & (rows < end_y))[:, None]
+                  & ((cols > start_x) & (cols < end_x))[None, :])
+        clear = inside if invert else ~inside
+        cleared = int(np.count_nonzero(self.cells & clear))
+        self.cells[clear] = False
+        return cleared
+
+    def window(self) -> ObstacleWindow:
+        """The window as it stands (its lethal cells and their distances), e.g. after a clear;
+        the inflation follows from the distances, so it is recomputed with them."""
         lethal = self.cells.copy()
         if lethal.any():
             distance = self._distance(lethal)
         else:
             distance = np.full(lethal.shape, np.inf, dtype=np.float32)
-        return ObstacleWindow(grid, lethal, distance)
+        return ObstacleWindow(self.grid, lethal, distance)
 
     def _distance(self, lethal: np.ndarray) -> np.ndarray:
         """float32 distance (cells) from every cell to the nearest lethal one."""
