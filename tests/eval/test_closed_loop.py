@@ -450,3 +450,16 @@ def test_move_base_recovers_in_place_before_it_gives_up() -> None:
     yaw = np.unwrap(t.poses[:, 2])
     assert yaw[-1] - yaw[0] > 4 * math.pi - 0.5  # two whole turns
     assert np.hypot(*(t.poses[:, :2] - t.poses[0, :2]).T).max() < 0.05  # on the spot
+
+
+def test_the_rotate_recovery_turns_with_the_set_move_base_was_launched_with() -> None:
+    # RotateRecovery reads ~/TrajectoryPlannerROS once, at move_base's start: the default set,
+    # whatever set is active when it runs (dynamic_reconfigure does not reach it)
+    ctl = PlannerController(CFG, {"other": OTHER})
+    r = ctl.move_base.rotate
+    assert (r.max_vel_theta, r.acc_lim_theta, r.min_in_place_vel_theta) == (1.57, 20.0, 0.314)
+    assert r.yaw_goal_tolerance == 0.10  # the Jackal config leaves it to RotateRecovery
+    launched = PlannerController(CFG, {"default": {**OTHER, "max_vel_theta": 2.0}})
+    assert launched.move_base.rotate.max_vel_theta == 2.0
+    dwa = dwa_controller(Config().with_overrides(planner={"name": "dwa_local_planner"}))
+    assert dwa.move_base.rotate.max_vel_theta == 1.0  # not in TrajectoryPlannerROS's namespace

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from tests.planners.test_recovery import rotation_reference
+from tests.planners.move_base_reference import rotation_reference
 from vagn.config import Config, MoveBaseConfig
 from vagn.planners.costmap import padded_footprint
 from vagn.planners.move_base import (

@@ -8,8 +8,13 @@ import math
 import numpy as np
 import pytest
 
+from tests.planners.move_base_reference import (
+    clear_area_reference,
+    rotation_reference,
+    sweep_blocked_reference,
+)
 from vagn.config import ClearCostmapRecoveryConfig, Config, RotateRecoveryConfig
-from vagn.planners.costmap import Grid, bresenham, oriented_footprint, padded_footprint
+from vagn.planners.costmap import padded_footprint
 from vagn.planners.fast_costmap import FastObstacleLayer, sweep_blocked
 from vagn.planners.goal_functions import shortest_angular_distance
 from vagn.planners.local_costmap import RollingObstacleLayer
@@ -28,25 +33,6 @@ def layer_with(points_xy: np.ndarray, robot: tuple[float, float] = (5.0, 5.0),
     pts = np.column_stack([points_xy, np.full(len(points_xy), 0.3)])
     layer.update((robot[0], robot[1], 0.0), (robot[0], robot[1], 0.3), pts, FOOTPRINT)
     return layer
-
-
-def clear_area_reference(cells: np.ndarray, grid: Grid, x: float, y: float, reset: float,
-                         invert: bool) -> np.ndarray:
-    """ClearCostmapRecovery::clearMap + CostmapLayer::clearArea, cell by cell."""
-    out = cells.copy()
-    sx, sy = x - reset / 2, y - reset / 2
-    ex, ey = sx + reset, sy + reset
-    start_x = int((sx - grid.origin_x) / grid.resolution)  # worldToMapNoBounds: (int) casts
-    start_y = int((sy - grid.origin_y) / grid.resolution)
-    end_x = int((ex - grid.origin_x) / grid.resolution)
-    end_y = int((ey - grid.origin_y) / grid.resolution)
-    for cx in range(grid.size_x):
-        xrange = start_x < cx < end_x
-        for cy in range(grid.size_y):
-            if (xrange and start_y < cy < end_y) != invert:
-                continue
-            out[cy, cx] = False  # NO_INFORMATION in the layer: free in the master grid
-    return out
 
 
 @pytest.mark.parametrize("reset", [0.0, 1.84, 3.0, 5.0, 12.0])
@@ -103,26 +89,6 @@ def test_layer_names_are_matched_on_the_plugin_name_after_its_last_slash() -> No
 
 
 # ---------------------------------------------------------------------------------- rotation
-def sweep_blocked_reference(cells: np.ndarray, grid: Grid, x: float, y: float, start: float,
-                            sweep: float, gran: float, footprint: np.ndarray) -> bool:
-    """RotateRecovery's check with CostmapModel::footprintCost, one angle and edge at a time."""
-    if grid.world_to_map(x, y) is None:
-        return True
-    angle = 0.0
-    while angle < sweep:
-        poly = oriented_footprint(footprint, x, y, start + angle)
-        verts = [grid.world_to_map(float(px), float(py)) for px, py in poly]
-        if any(v is None for v in verts):
-            return True
-        for i in range(len(verts)):
-            a, b = verts[i], verts[(i + 1) % len(verts)]
-            assert a is not None and b is not None
-            if any(cells[cy, cx] for cx, cy in bresenham(a[0], a[1], b[0], b[1])):
-                return True
-        angle += gran
-    return False
-
-
 def test_the_compiled_sweep_equals_the_reference() -> None:
     rng = np.random.default_rng(3)
     seen = set()
@@ -161,27 +127,6 @@ def test_rotate_recovery_reads_the_planner_namespace_as_launched() -> None:
     assert (dwa.acc_lim_theta, dwa.max_vel_theta, dwa.min_in_place_vel_theta,
             dwa.yaw_goal_tolerance, dwa.sim_granularity_rad, dwa.frequency) == (
         3.2, 1.0, 0.4, 0.10, 0.05, 10.0)
-
-
-def rotation_reference(b: RotateRecovery, yaw0: float, dt: float) -> list[float]:
-    """rotate_recovery.cpp's loop in free space, one pass per `dt`, the robot turning at
-    the commanded rate: the commands it publishes."""
-    start = current = yaw = yaw0
-    got_180 = False
-    out = []
-    while not got_180 or abs(shortest_angular_distance(current, start)) > b.yaw_goal_tolerance:
-        current = yaw
-        if not got_180:
-            to_180 = abs(shortest_angular_distance(current, start + math.pi))
-            left = math.pi + to_180
-            got_180 = to_180 < b.yaw_goal_tolerance
-        else:
-            left = abs(shortest_angular_distance(current, start))
-        w = min(max(math.sqrt(2 * b.acc_lim_theta * left), b.min_in_place_vel_theta),
-                b.max_vel_theta)
-        out.append(w)
-        yaw += w * dt
-    return out
 
 
 @pytest.mark.parametrize("b", [

@@ -1538,7 +1538,7 @@ def plan_cycle(
     """One TrajectoryPlannerROS cycle on `step` with the planner's persistent flags as they stand
     (spec §7): `escaping` skips phase F, `stuck_left` bars phase R's negative samples and
     `stuck_right` its positive ones (ROS's naming). With the flags all False the command is
-    `replay_fast`'s. The caller keeps and updates the flags (`vagn.eval.closed_loop`)."""
+    `replay_fast`'s. The caller keeps and updates the flags (`vagn.planners.local_planner`)."""
     sf, si, fp = _static(step)
     costs, pg = _grids(step, inflation_radius, cost_scaling_factor)
     dist = np.ascontiguousarray(step.window.distance_cells, dtype=np.float32)

@@ -12,17 +12,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vagn.config import Config
 from vagn.errors import VagnError
-from vagn.ingest.dataset import Demo
 from vagn.planners.case import PlanCase
 from vagn.planners.costmap import footprint_radii, inflation_cost, padded_footprint
 from vagn.planners.local_costmap import ObstacleWindow, RollingObstacleLayer
 from vagn.planners.result import PlanResult
+
+if TYPE_CHECKING:  # a demo's arrays only: planners/ does not import ingest/ at run time
+    from vagn.ingest.dataset import Demo
 
 
 @dataclass
