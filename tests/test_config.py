@@ -37,6 +37,13 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("sim:\n  scan_rate_hz: 30\n", "multiple of sim.scan_rate_hz"),
         ("context:\n  scan_beams: 8\n", "context.scan_beams ≥ 16"),
         ("sim:\n  demonstrator: {speed_mps: {grass: -1}}\n", "must be positive"),
+        ("move_base:\n  controller_patience: 15\n", "unknown key 'move_base.controller_patience'"),
+        ("move_base:\n  controller_frequency: 0\n", "controller_frequency must be positive"),
+        ("move_base:\n  aggressive_reset: {affected_maps: all}\n",
+         "move_base.aggressive_reset.affected_maps"),
+        ("move_base:\n  rotate_recovery: {sim_granularity: 0.1}\n", "unknown key .*granularity'"),
+        ("move_base:\n  conservative_reset: {layer_names: obstacles}\n", "must be a list"),
+        ("harness:\n  stall_timeout_s: 0\n", "harness.stall_timeout_s"),
     ],
 )
 def test_bad_configs_name_the_key(tmp_path: Path, text: str, message: str) -> None:
