@@ -17,7 +17,6 @@ import json
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +35,9 @@ from vagn.eval.closed_loop import (
     run_trial,
     trial_from_demo,
 )
-from vagn.eval.metrics import MethodSummary, TrialMetrics, summarize_all, trial_metrics
+from vagn.eval.metrics import summarize_all, trial_metrics
+from vagn.eval.report import write_report
+from vagn.eval.result import EvaluationResult
 from vagn.ingest import Demo
 from vagn.runtime.bundle import load_bundle
 from vagn.sim.course import COURSES_DIR, Course
@@ -47,16 +48,6 @@ START_JITTER_RAD = 0.05
 STALL_TIMEOUT_S = 15.0  # a robot that has not moved 5 cm for this long is given up on
 
 Progress = Callable[[str, int, int], None]  # method, trials done, trials
-
-
-@dataclass(frozen=True)
-class EvaluationResult:
-    out: Path
-    course: str
-    summaries: dict[str, MethodSummary]
-    metrics: list[TrialMetrics]
-    demonstration: Trial
-    wall_s: float
 
 
 def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None,
@@ -99,8 +90,6 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
     summaries = summarize_all(metrics)
     result = EvaluationResult(out, the_course.name, summaries, metrics, demonstration,
                               time.perf_counter() - started)
-    from vagn.eval.report import write_report
-
     tmp = temporary_sibling(out, directory=True)
     try:
         write_report(tmp, result, results, the_course, config, trials)

@@ -1,6 +1,13 @@
 """The evaluation report (`report/`): metrics.json, metrics.csv, tables.md laid out like the
 paper's Tables I–III, and the figures: trajectories over the course (like Fig. 3), close-ups
-around a hostile and a nonhostile bin (like Fig. 4), and speed along the course."""
+around a hostile and a nonhostile bin (like Fig. 4), and speed along the course.
+
+The contexts are the evaluated course's own (`ContextClasses`): Table III has a column for
+every context, Table II one for every context that holds a bin, and the hostile − nonhostile
+gap compares the contexts whose bins are all hostile with those whose bins are all nonhostile
+(by the bins' classes in the course file, not by the contexts' names); on a course without
+both kinds the gap is not applicable.
+"""
 
 from __future__ import annotations
 
@@ -8,8 +15,9 @@ import csv
 import io
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -19,15 +27,17 @@ from vagn.atomic import write_text, write_with
 from vagn.config import Config
 from vagn.eval import metrics as metric_defs
 from vagn.eval.closed_loop import Trial
-from vagn.eval.metrics import arc_length_m, clearance_by_context, path_progress_m
+from vagn.eval.metrics import (
+    arc_length_m,
+    bin_contexts,
+    clearance_by_context,
+    obstacle_contexts,
+    path_progress_m,
+)
+from vagn.eval.result import EvaluationResult
 from vagn.sim.course import Course
 from vagn.sim.plot import draw_course
 
-if TYPE_CHECKING:
-    from vagn.eval.core import EvaluationResult
-
-CONTEXTS = ("GO", "CO", "GH", "GN", "CH", "CN")
-OBSTACLE_CONTEXTS = ("GH", "GN", "CH", "CN")
 #: the paper's own figures, as the issue quotes them (for reference beside ours)
 PAPER = {
     "hausdorff_m": {"VAGN-VG": "0.3", "DWA": "0.9"},
@@ -39,27 +49,73 @@ COLOURS = {"DWA": "#7f7f7f", "E2E-G": "#bcbd22", "E2E-V": "#17becf", "E2E-VG": "
            "VAGN-oracle": "#ff7f0e"}
 
 
+@dataclass(frozen=True)
+class ContextClasses:
+    """A course's contexts as the report groups them."""
+
+    names: tuple[str, ...]  #: every context, in the course's order (Table III)
+    obstacle: tuple[str, ...]  #: the contexts holding at least one bin (Table II)
+    hostile: tuple[str, ...]  #: obstacle contexts whose bins are all hostile
+    nonhostile: tuple[str, ...]  #: obstacle contexts whose bins are all nonhostile
+    mixed: tuple[str, ...]  #: obstacle contexts holding bins of both classes (not in the gap)
+
+    @property
+    def gap_applicable(self) -> bool:
+        """Whether the course has both kinds of context the hostile − nonhostile gap needs."""
+        return bool(self.hostile) and bool(self.nonhostile)
+
+    @classmethod
+    def of(cls, course: Course) -> ContextClasses:
+        """From the course: a bin's context is the ground truth at its centre (as the
+        clearance metric assigns it), its class the course file's."""
+        ctx = bin_contexts(course)
+        hostile = np.asarray(course.hostile, dtype=bool)
+        obstacle = obstacle_contexts(course)
+        kinds: dict[str, set[bool]] = {
+            c: set(hostile[ctx == course.context_names.index(c)].tolist()) for c in obstacle}
+        return cls(
+            names=tuple(course.context_names),
+            obstacle=obstacle,
+            hostile=tuple(c for c in obstacle if kinds[c] == {True}),
+            nonhostile=tuple(c for c in obstacle if kinds[c] == {False}),
+            mixed=tuple(c for c in obstacle if kinds[c] == {True, False}),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"names": list(self.names), "obstacle": list(self.obstacle),
+                "hostile": list(self.hostile), "nonhostile": list(self.nonhostile),
+                "mixed": list(self.mixed), "gap_applicable": self.gap_applicable}
+
+
 def metrics_document(result: EvaluationResult, course: Course, config: Config,
                      trials: int) -> dict[str, Any]:
     footprint = np.asarray(config.robot.footprint)
+    classes = ContextClasses.of(course)
     methods: dict[str, Any] = {}
     for name, summary in result.summaries.items():
         mean, std = summary.mean, summary.std
+        min_dist = {c: _num(mean.get(f"clearance_m.{c}")) for c in classes.obstacle}
         methods[name] = {
             "success_rate": summary.success_rate,
             "n_success": summary.n_success,
             "hausdorff_m": _num(mean.get("hausdorff_m")),
             "hausdorff_where": summary.hausdorff_contexts,
-            "min_dist_m": {c: _num(mean.get(f"clearance_m.{c}")) for c in OBSTACLE_CONTEXTS},
-            "vel_diff_mps": {c: _num(mean.get(f"speed_diff_mps.{c}")) for c in CONTEXTS},
+            "min_dist_m": min_dist,
+            "hostile_minus_nonhostile_m": _num(hostile_gap(min_dist, classes)),
+            "vel_diff_mps": {c: _num(mean.get(f"speed_diff_mps.{c}")) for c in classes.names},
             "spread": {k: _num(v) for k, v in std.items()},
             "duration_s": _num(mean.get("duration_s")),
         }
     demo_clearance = clearance_by_context(result.demonstration.poses, footprint, course)
+    demo_min_dist = {c: _num(demo_clearance.get(c)) for c in classes.obstacle}
     return {
-        "course": course.name, "trials": trials, "methods": methods,
-        "demonstration": {"min_dist_m": {c: _num(demo_clearance.get(c))
-                                         for c in OBSTACLE_CONTEXTS},
+        "course": course.name, "course_sha256": result.course_sha256,
+        "reference": result.reference, "demonstrator_seed": result.demonstrator_seed,
+        "contexts": classes.to_dict(), "trials": trials, "trial_seeds": result.trial_seeds,
+        "methods": methods,
+        "demonstration": {"min_dist_m": demo_min_dist,
+                          "hostile_minus_nonhostile_m": _num(hostile_gap(demo_min_dist,
+                                                                         classes)),
                           "duration_s": result.demonstration.duration_s},
         "evaluation_wall_s": round(result.wall_s, 1),
     }
@@ -99,8 +155,13 @@ def _fmt(value: float | None, spread: float | None = None, pct: bool = False) ->
 
 
 def tables_markdown(doc: dict[str, Any]) -> str:
+    contexts = doc["contexts"]
+    names, obstacle = contexts["names"], contexts["obstacle"]
+    reference = ("the demo itself (recorded on this course)" if doc["reference"] == "demo" else
+                 f"the simulator's demonstrator on this course (seed {doc['demonstrator_seed']})")
     lines = [f"# Closed-loop evaluation on `{doc['course']}` ({doc['trials']} trials per method)",
-             "", "Metrics (from `vagn.eval.metrics`):", ""]
+             "", f"Course sha256 `{doc['course_sha256']}`; compared against {reference}.", "",
+             "Metrics (from `vagn.eval.metrics`):", ""]
     lines += ["> " + line for line in (metric_defs.__doc__ or "").strip().splitlines()]
     lines += ["", "Averages over successful trials, ± the standard deviation; – where no trial "
               "succeeded (or a context was not reached). The paper's column quotes the "
@@ -116,28 +177,50 @@ def tables_markdown(doc: dict[str, Any]) -> str:
                      f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | {where} | "
                      f"{PAPER['hausdorff_m'].get(name, '')} | "
                      f"{PAPER['success_rate'].get(name, '')} |")
-    lines += ["", "## Table II: minimum distance to the bins per obstacle context (m)", "",
-              "| method | " + " | ".join(OBSTACLE_CONTEXTS) + " | hostile − nonhostile |",
-              "|---" * (len(OBSTACLE_CONTEXTS) + 2) + "|"]
-    for name, d in [("demonstration", doc["demonstration"]["min_dist_m"]),
-                    *((n, m["min_dist_m"]) for n, m in methods.items())]:
-        lines.append(f"| {name} | " + " | ".join(_fmt(d[c]) for c in OBSTACLE_CONTEXTS)
-                     + f" | {_fmt(_gap(d))} |")
+    lines += ["", "## Table II: minimum distance to the bins per obstacle context (m)", ""]
+    if not obstacle:
+        lines += ["No bins on this course: no obstacle context to report."]
+    else:
+        lines += [_gap_note(contexts), "",
+                  "| method | " + " | ".join(obstacle) + " | hostile − nonhostile |",
+                  "|---" * (len(obstacle) + 2) + "|"]
+        gap_na = not contexts["gap_applicable"]
+        for name, d in [("demonstration", doc["demonstration"]),
+                        *((n, m) for n, m in methods.items())]:
+            gap = "n/a" if gap_na else _fmt(d["hostile_minus_nonhostile_m"])
+            lines.append(f"| {name} | " + " | ".join(_fmt(d["min_dist_m"][c]) for c in obstacle)
+                         + f" | {gap} |")
     lines += ["", "## Table III: speed difference to the demonstration per context (m/s)", "",
-              "| method | " + " | ".join(CONTEXTS) + " | paper |",
-              "|---" * (len(CONTEXTS) + 2) + "|"]
+              "| method | " + " | ".join(names) + " | paper |",
+              "|---" * (len(names) + 2) + "|"]
     for name, m in methods.items():
         v = m["vel_diff_mps"]
-        lines.append(f"| {name} | " + " | ".join(_fmt(v[c]) for c in CONTEXTS)
+        lines.append(f"| {name} | " + " | ".join(_fmt(v[c]) for c in names)
                      + f" | {PAPER['vel_diff_mps'].get(name, '')} |")
     lines += ["", f"Evaluation wall time: {doc['evaluation_wall_s']} s.", ""]
     return "\n".join(lines)
 
 
-def _gap(d: dict[str, float | None]) -> float | None:
-    """Mean hostile clearance minus mean nonhostile clearance."""
-    hostile = [v for c in ("GH", "CH") if (v := d.get(c)) is not None]
-    non = [v for c in ("GN", "CN") if (v := d.get(c)) is not None]
+def _gap_note(contexts: dict[str, Any]) -> str:
+    def listed(key: str) -> str:
+        return ", ".join(contexts[key]) or "none"
+
+    text = (f"Contexts by the class of their bins: hostile {listed('hostile')}; nonhostile "
+            f"{listed('nonhostile')}")
+    if contexts["mixed"]:
+        text += f"; both (left out of the gap) {listed('mixed')}"
+    text += (". The gap is the mean over the hostile contexts minus the mean over the "
+             "nonhostile ones" if contexts["gap_applicable"] else
+             ". The hostile − nonhostile gap is not applicable (n/a): this course lacks "
+             "contexts of one kind")
+    return text + "."
+
+
+def hostile_gap(min_dist: dict[str, float | None], classes: ContextClasses) -> float | None:
+    """Mean clearance over the hostile contexts minus mean over the nonhostile ones (those of
+    `classes`); None when either side has no value (not reached, or not applicable)."""
+    hostile = [v for c in classes.hostile if (v := min_dist.get(c)) is not None]
+    non = [v for c in classes.nonhostile if (v := min_dist.get(c)) is not None]
     if not hostile or not non:
         return None
     return float(np.mean(hostile) - np.mean(non))
