@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import sqlite3
 from pathlib import Path
@@ -176,3 +177,57 @@ def test_damaged_demo_is_reported_naming_the_file(tmp_path: Path, good_bag: Path
     shutil.copy(out / "command.npy", tmp_path / "backup.npy")
     np.save(out / "command.npy", np.zeros((3, 2)))
     assert_bad_input(run_vagn("info", out), "command.npy", "num_steps=20")
+
+
+# ---------------------------------------------------------------------------------- evaluate
+ROOT = Path(__file__).resolve().parents[1]
+COURSES = ROOT / "configs" / "courses"
+
+
+def _evaluate_demo(tmp_path: Path, bag: Path, recorded_by: object) -> Path:
+    """A demo ingested from `bag`, its manifest's `recorded_by` as given (what `vagn simulate`
+    records and `vagn ingest` carries over; null for a real robot's bag)."""
+    from vagn.config import Config
+    from vagn.ingest import ingest
+
+    demo = ingest([bag], tmp_path / "demo", Config()).out
+    manifest = json.loads((demo / "manifest.json").read_text())
+    manifest["recorded_by"] = recorded_by
+    (demo / "manifest.json").write_text(json.dumps(manifest))
+    return demo
+
+
+@pytest.mark.parametrize("options", [(), ("--course", COURSES / "jackal_course.yaml"),
+                                     ("--demonstrator-seed", "0")])
+def test_evaluate_refuses_a_real_bags_demo_without_course_and_demonstrator(
+        tmp_path: Path, good_bag: Path, options: tuple[str | Path, ...]) -> None:
+    demo = _evaluate_demo(tmp_path, good_bag, None)
+    r = run_vagn("evaluate", demo, "--out", tmp_path / "report", "--methods", "DWA", *options)
+    assert_bad_input(r, str(demo), "records no simulator course", "--course",
+                     "--demonstrator-seed")
+    assert_nothing_left(tmp_path, "report")
+
+
+def test_evaluate_refuses_a_demo_recorded_on_another_course(
+        tmp_path: Path, good_bag: Path) -> None:
+    from vagn.eval.provenance import course_sha256
+    from vagn.sim.course import Course
+
+    jackal = Course.from_yaml(COURSES / "jackal_course.yaml")
+    demo = _evaluate_demo(tmp_path, good_bag, {
+        "course": jackal.name, "course_sha256": course_sha256(jackal), "seed": 0})
+    r = run_vagn("evaluate", demo, "--out", tmp_path / "report", "--methods", "DWA",
+                 "--course", COURSES / "l_course.yaml")
+    assert_bad_input(r, "recorded on course 'jackal_course'", "l_course.yaml",
+                     "--demonstrator-seed")
+    assert_nothing_left(tmp_path, "report")
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**62)])
+def test_evaluate_refuses_a_demonstrator_seed_among_the_trial_seeds(
+        tmp_path: Path, good_bag: Path, seed: str) -> None:
+    demo = _evaluate_demo(tmp_path, good_bag, None)
+    r = run_vagn("evaluate", demo, "--out", tmp_path / "report", "--methods", "DWA",
+                 "--course", COURSES / "l_course.yaml", "--demonstrator-seed", seed)
+    assert_bad_input(r, "--demonstrator-seed", "[0, 2^62)")
+    assert_nothing_left(tmp_path, "report")

@@ -477,12 +477,14 @@ def evaluate(
     ] = None,
     course: Annotated[
         Optional[Path],  # noqa: UP045
-        typer.Option("--course", help="course YAML (default: the built-in course)"),
+        typer.Option("--course", help="course YAML to drive (default: the built-in course "
+                     "the simulator recorded the demo on; required for a real robot's demo)"),
     ] = None,
     demonstrator_seed: Annotated[
         Optional[int],  # noqa: UP045
         typer.Option("--demonstrator-seed", help="compare against the simulator's "
-                     "demonstrator on --course (another course than the demo's)"),
+                     "demonstrator on --course, run with this seed (required on another "
+                     "course than the demo's, and for a real robot's demo)"),
     ] = None,
     trials: Annotated[int, typer.Option("--trials", help="trials per method")] = 10,
     methods: Annotated[
@@ -497,6 +499,8 @@ def evaluate(
 
     Example: vagn evaluate runs/demo/demo --bundle-vg runs/demo/bundle --bundle-v
     runs/demo/bundle-v --single-theta runs/demo/library_single.yaml --out runs/demo/report
+
+    On another course: add --course configs/courses/l_course.yaml --demonstrator-seed 0.
     """
     from vagn.eval.core import evaluate as run_evaluate
     from vagn.eval.methods import METHODS

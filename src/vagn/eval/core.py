@@ -3,16 +3,23 @@
 Inputs are the artifacts the pipeline made: the demo (the demonstration the metrics compare
 against and the end-to-end baselines clone), the exported bundles of the V and VG predictors,
 and the single-θ library. On the demo's own course the demonstration is the demo itself; on
-another course (generalisation, the paper's future work) the simulator's demonstrator drives
-that course with the same seed, and the same trained artifacts are evaluated there.
+another course (generalisation, the paper's future work), and for a real robot's demo, the
+simulator's demonstrator drives that course with `demonstrator_seed`, and the same trained
+artifacts are evaluated there. Which course is driven, and whether the demo itself may be the
+reference there, is `vagn.eval.provenance`'s: never a silent fallback to the built-in course.
 
 Trials of all methods share their seeds (sensor noise, lighting, start jitter), run in
 `workers` spawned processes (numba's threads do not survive fork), and give the same report for
-the same seed whatever the number of workers.
+the same seed whatever the number of workers. Trial seeds (`trial_seeds`) are drawn from their
+own stream into [`TRIAL_SEED_MIN`, 2·`TRIAL_SEED_MIN`), a range no demonstration seed may enter
+(`vagn simulate --seed` and `--demonstrator-seed` take the small integers below it), so no
+trial replays the noise, lighting and human of the demonstration it is compared with or of the
+demo the methods were trained on.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing as mp
 import time
@@ -36,18 +43,48 @@ from vagn.eval.closed_loop import (
     trial_from_demo,
 )
 from vagn.eval.metrics import summarize_all, trial_metrics
+from vagn.eval.provenance import course_sha256, evaluation_course, recorded_course
 from vagn.eval.report import write_report
 from vagn.eval.result import EvaluationResult
 from vagn.ingest import Demo
 from vagn.runtime.bundle import load_bundle
-from vagn.sim.course import COURSES_DIR, Course
+from vagn.sim.course import Course
 from vagn.tune.library import Library
 
 START_JITTER_M = 0.05
 START_JITTER_RAD = 0.05
 STALL_TIMEOUT_S = 15.0  # a robot that has not moved 5 cm for this long is given up on
 
+#: trial seeds lie in [TRIAL_SEED_MIN, 2·TRIAL_SEED_MIN) (int64 still holds them); a
+#: demonstration seed must lie below
+TRIAL_SEED_MIN = 2**62
+#: the spawn key of the trial seeds' stream (a hashed name: no other stream of vagn uses it)
+_TRIAL_STREAM = int.from_bytes(hashlib.sha256(b"vagn.eval.trial-seeds").digest()[:4], "little")
+
 Progress = Callable[[str, int, int], None]  # method, trials done, trials
+
+
+def trial_seeds(seed: int, trials: int) -> list[int]:
+    """The simulator seeds of trials 0…trials−1 of an evaluation with `seed`: shared by every
+    method, the first n the same for any number of trials, distinct, and all in
+    [TRIAL_SEED_MIN, 2·TRIAL_SEED_MIN) (see the module docstring)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise VagnError(f"--seed must be a whole number ≥ 0, got {seed!r}")
+    words = np.random.SeedSequence(seed, spawn_key=(_TRIAL_STREAM,)).generate_state(
+        trials, np.uint64)
+    out = [TRIAL_SEED_MIN + (int(w) >> 2) for w in words]  # 62 bits above the floor
+    if len(set(out)) != len(out):  # about trials² / 2⁶³: never, but a repeat must not pass
+        raise VagnError(f"--seed {seed}: two of its {trials} trial seeds coincide; "
+                        "take another --seed")
+    return out
+
+
+def _check_demonstration_seed(seed: int | None, what: str) -> None:
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < TRIAL_SEED_MIN:
+        raise VagnError(f"{what} must be a whole number in [0, 2^62) (trial seeds lie above), "
+                        f"got {seed!r}")
 
 
 def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None,
@@ -58,25 +95,34 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
              demonstrator_seed: int | None = None) -> EvaluationResult:
     """Run `trials` trials of every method in `methods` and write the report into `out`.
 
-    The demonstration compared against is the demo (recorded on `course`), or, with
+    The demonstration compared against is the demo, which must have been recorded on `course`
+    (None: the demo's recorded course, found among the built-in ones), or, with
     `demonstrator_seed`, the simulator's demonstrator on `course` (another course than the
-    demo's: generalisation)."""
+    demo's: generalisation; or any course for a real robot's demo, where `course` is then
+    required): `vagn.eval.provenance.evaluation_course`."""
     started = time.perf_counter()
     unknown = [x for x in methods if x not in m.METHODS]
     if unknown:
         raise VagnError(f"unknown method '{unknown[0]}' (known: {', '.join(m.METHODS)})")
     if trials < 1 or workers < 1:
         raise VagnError("--trials and --workers must be ≥ 1")
+    _check_demonstration_seed(demonstrator_seed, "--demonstrator-seed")
+    seeds = trial_seeds(seed, trials)
     demo = Demo.load(demo_dir)
-    the_course = Course.from_yaml(course or COURSES_DIR / "jackal_course.yaml")
+    record = recorded_course(demo)
+    if record is not None:
+        _check_demonstration_seed(record.seed, f"{demo_dir}: the recorded seed")
+    the_course = evaluation_course(demo, course, demonstrator_seed)
+    # on the course the simulator recorded the demo on, its odometry frame starts at the
+    # course's start (vagn simulate): trial_from_demo's placement holds there, and only there
     demonstration = (trial_from_demo(demo, the_course) if demonstrator_seed is None
                      else demonstration_trial(the_course, config, demonstrator_seed))
     controllers = _controllers(methods, config, the_course, demo_dir, bundle_v, bundle_vg,
                                single_theta, baselines_dir or out.parent / "baselines", seed,
                                e2e_epochs)
     limit = default_time_limit_s(demonstration)
-    tasks = [(name, ctrl, the_course, config, seed * 1000 + i, limit)
-             for name, ctrl in controllers.items() for i in range(trials)]
+    tasks = [(name, ctrl, the_course, config, s, limit)
+             for name, ctrl in controllers.items() for s in seeds]
     done: dict[str, int] = {}
     results: list[Trial] = []
     for trial in _run(tasks, workers):
@@ -84,12 +130,16 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
         done[trial.method] = done.get(trial.method, 0) + 1
         if progress is not None:
             progress(trial.method, done[trial.method], trials)
-    results.sort(key=lambda t: (list(controllers).index(t.method), t.seed))
+    order = {s: i for i, s in enumerate(seeds)}
+    results.sort(key=lambda t: (list(controllers).index(t.method), order[t.seed]))
     footprint = np.asarray(config.robot.footprint)
     metrics = [trial_metrics(t, demonstration, the_course, footprint) for t in results]
     summaries = summarize_all(metrics)
-    result = EvaluationResult(out, the_course.name, summaries, metrics, demonstration,
-                              time.perf_counter() - started)
+    result = EvaluationResult(
+        out, the_course.name, summaries, metrics, demonstration, time.perf_counter() - started,
+        course_sha256=course_sha256(the_course),
+        reference="demo" if demonstrator_seed is None else "demonstrator",
+        demonstrator_seed=demonstrator_seed, trial_seeds=seeds)
     tmp = temporary_sibling(out, directory=True)
     try:
         write_report(tmp, result, results, the_course, config, trials)
@@ -139,8 +189,6 @@ def _baseline(method: str, demo_dir: Path, config: Config, cache: Path, seed: in
               epochs: int | None) -> EndToEndPolicy:
     """Train (or load from `cache`, keyed by the demo's manifest, seed and epochs) a baseline."""
     manifest = (Path(demo_dir) / "manifest.json").read_bytes()
-    import hashlib
-
     key = hashlib.sha256(manifest + json.dumps([method, seed, epochs,
                                                 config.context.__repr__()]).encode()).hexdigest()
     path = cache / f"{method}-{key[:16]}.pt"
