@@ -212,3 +212,25 @@ def test_summary_averages_successful_trials_only() -> None:
     none = summarize(metrics[2:])
     assert none.success_rate == 0.0 and math.isnan(none.mean["hausdorff_m"])
     assert list(summarize_all(metrics)) == ["m"]
+
+
+def test_metrics_are_keyed_by_the_courses_own_contexts() -> None:
+    from tests.sim.courses import straight_course_dict
+
+    data = straight_course_dict()
+    names = {"GO": "lawn_open", "CO": "hall_open", "GH": "lawn_near_cones",
+             "CN": "hall_near_boxes"}
+    data["contexts"]["names"] = [names[n] for n in data["contexts"]["names"]]
+    data["contexts"]["open"] = {t: names[c] for t, c in data["contexts"]["open"].items()}
+    for region in data["contexts"]["regions"]:
+        region["context"] = names[region["context"]]
+    course = Course.from_dict(data)
+    demo_poses = _along(1.5, 0.8, 7.4)
+    demo = _trial(demo_poses, np.full(len(demo_poses), 0.5), course, method="demonstration")
+    executed = _along(0.8, 0.8, 7.4)
+    m = trial_metrics(_trial(executed, np.full(len(executed), 0.4), course), demo, course, JACKAL)
+    # the same figures as on the straight course's GH and CN, under the course's own names
+    assert obstacle_contexts(course) == ("lawn_near_cones", "hall_near_boxes")
+    assert m.clearance_m == pytest.approx({"lawn_near_cones": 0.485, "hall_near_boxes": 0.185})
+    assert set(m.speed_diff_mps) == set(names.values())
+    assert all(v == pytest.approx(0.1) for v in m.speed_diff_mps.values())
