@@ -2,7 +2,10 @@
 
 simulate → ingest → segment (by hand, from the simulator's ground truth, as the paper) → tune
 (the library, and single-θ: one set over the whole demonstration) → train (V and VG) → export
-(a bundle per predictor) → evaluate (the demo's course, and the generalisation course).
+(a bundle per predictor) → evaluate: on the course the demo was simulated on, against the demo
+itself (`vagn evaluate` checks that the demo's manifest records that course), and on the
+generalisation course, against the simulator's demonstrator there with `seed`; both courses
+are passed explicitly.
 
 A stage is skipped when its inputs have not changed: each records, in `OUT/.pipeline/`, a
 key over its settings, the contents of its input files and vagn's own source (results depend
@@ -224,6 +227,8 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
                [b / "manifest.json" for b in bundles.values()], export)
 
     report = out / "report"
+    # (course, report, trials, demonstrator seed): None compares against the demo itself, which
+    # was simulated on `course`; elsewhere the demonstrator drives with the demo's own seed
     runs: list[tuple[Path, Path, int, int | None]] = [(course, report, p.trials, None)]
     if p.generalisation is not None:
         gen_course = p.path(p.generalisation.course)
