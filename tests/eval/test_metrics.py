@@ -18,12 +18,14 @@ from vagn.eval.metrics import (
     footprint_clearances_m,
     hausdorff_m,
     hausdorff_where,
+    mean_ci95,
     obstacle_contexts,
     path_progress_m,
     speed_difference_by_context,
     summarize,
     summarize_all,
     trial_metrics,
+    wilson_interval,
 )
 from vagn.sim.course import Course
 
@@ -207,8 +209,14 @@ def test_summary_averages_successful_trials_only() -> None:
     assert s.mean["hausdorff_m"] == pytest.approx((0.5 + 0.3) / 2)
     assert s.std["hausdorff_m"] == pytest.approx(np.std([0.5, 0.3], ddof=1))
     assert s.row()["success_rate"] == pytest.approx(2 / 3)
+    # two values: t(0.975, 1) = 12.706; the half-width is t · std / sqrt(2)
+    assert s.ci95["hausdorff_m"] == pytest.approx(12.7062 * np.std([0.5, 0.3], ddof=1)
+                                                  / math.sqrt(2), rel=1e-4)
+    assert s.row()["hausdorff_m.ci95"] == s.ci95["hausdorff_m"]
+    assert s.success_ci95 == wilson_interval(2, 3)
     one = summarize(metrics[:1])
     assert one.mean["hausdorff_m"] == pytest.approx(0.5) and math.isnan(one.std["hausdorff_m"])
+    assert math.isnan(one.ci95["hausdorff_m"])
     none = summarize(metrics[2:])
     assert none.success_rate == 0.0 and math.isnan(none.mean["hausdorff_m"])
     assert list(summarize_all(metrics)) == ["m"]
@@ -234,3 +242,23 @@ def test_metrics_are_keyed_by_the_courses_own_contexts() -> None:
     assert m.clearance_m == pytest.approx({"lawn_near_cones": 0.485, "hall_near_boxes": 0.185})
     assert set(m.speed_diff_mps) == set(names.values())
     assert all(v == pytest.approx(0.1) for v in m.speed_diff_mps.values())
+
+
+def test_the_confidence_interval_of_a_mean_against_a_table_value() -> None:
+    # 20 values 0, 1, ..., 19: std = 5.9161; t(0.975, 19) = 2.0930 (a t table)
+    values = np.arange(20, dtype=np.float64)
+    assert mean_ci95(values) == pytest.approx(2.0930 * 5.9161 / math.sqrt(20), rel=1e-4)
+    assert math.isnan(mean_ci95(values[:1]))
+
+
+def test_wilson_interval_against_hand_computed_values() -> None:
+    # 20 of 20: the lower end is n / (n + z²) = 20 / 23.8415, the upper end 1 (not 1 ± 0 as
+    # the normal approximation would say)
+    lo, hi = wilson_interval(20, 20)
+    assert lo == pytest.approx(20 / (20 + 1.959964 ** 2), rel=1e-6) and hi == 1.0
+    # 10 of 20: symmetric about 0.5, half-width z·sqrt(0.25/20 + z²/1600) / (1 + z²/20)
+    z = 1.959964
+    half = z * math.sqrt(0.25 / 20 + z * z / 1600) / (1 + z * z / 20)
+    assert wilson_interval(10, 20) == pytest.approx((0.5 - half, 0.5 + half), rel=1e-6)
+    assert wilson_interval(0, 20)[0] == 0.0
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))

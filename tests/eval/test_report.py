@@ -137,6 +137,16 @@ def test_a_course_with_other_context_names_gets_full_tables(tmp_path: Path) -> N
     assert doc["demonstration"]["min_dist_m"] == pytest.approx({"lawn_near_cones": 0.29,
                                                                 "hall_near_boxes": 0.59})
     assert doc["demonstration"]["hostile_minus_nonhostile_m"] == pytest.approx(-0.3)
+    # the two trials of a method are alike: the t interval of their mean has width 0, and
+    # Wilson's interval of 2 successes in 2 trials is [2 / (2 + z²), 1]
+    for m in doc["methods"].values():
+        assert m["ci95"]["hausdorff_m"] == pytest.approx(0.0, abs=1e-9)
+        assert m["hostile_minus_nonhostile_ci95_m"] == pytest.approx(0.0, abs=1e-9)
+        assert m["success_ci95"] == pytest.approx([2 / (2 + 1.959964 ** 2), 1.0], abs=1e-4)
+    table1 = _table(text, "Table I")
+    assert table1[0][:5] == ["method", "success", "success 95 % CI", "Hausdorff (m)",
+                             "Hausdorff 95 % CI (m)"]
+    assert table1[1][:3] == ["DWA", "100% (2)", "34%–100%"] and table1[1][4] == "± 0.00"
     table2 = _table(text, "Table II")
     assert table2[0] == ["method", "lawn_near_cones", "hall_near_boxes", "hostile − nonhostile"]
     assert table2[1:] == [["demonstration", "0.29", "0.59", "-0.30"],

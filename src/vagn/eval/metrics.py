@@ -23,7 +23,9 @@ library was tuned on, both sampled at the planner rate in the map frame:
 
 Per method (`summarize`): the success rate over all trials; every other metric is averaged over
 the successful trials only, with its standard deviation (ddof = 1; NaN below two trials) as the
-spread. Everything is plain numpy/scipy.
+spread, and the half-width of the 95 % confidence interval of that mean (Student's t with n − 1
+degrees of freedom: t · std / √n); the success rate's 95 % interval is Wilson's score interval.
+Everything is plain numpy/scipy.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy import stats
 from scipy.spatial.distance import directed_hausdorff
 
 from vagn.sim.course import Course
@@ -270,10 +273,17 @@ class MethodSummary:
     std: dict[str, float] = field(default_factory=dict)
     #: over the successes: how many trials' Hausdorff distance was set in each context, most first
     hausdorff_contexts: dict[str, int] = field(default_factory=dict)
+    #: the half-width of each mean's 95 % confidence interval (NaN below two values)
+    ci95: dict[str, float] = field(default_factory=dict)
 
     @property
     def success_rate(self) -> float:
         return self.n_success / self.n_trials if self.n_trials else math.nan
+
+    @property
+    def success_ci95(self) -> tuple[float, float]:
+        """Wilson's 95 % score interval of the success rate (NaN without trials)."""
+        return wilson_interval(self.n_success, self.n_trials)
 
     def row(self) -> dict[str, Any]:
         out: dict[str, Any] = {"method": self.method, "n_trials": self.n_trials,
@@ -281,7 +291,29 @@ class MethodSummary:
         for k in self.mean:
             out[f"{k}.mean"] = self.mean[k]
             out[f"{k}.std"] = self.std[k]
+            out[f"{k}.ci95"] = self.ci95[k]
         return out
+
+
+def mean_ci95(values: np.ndarray) -> float:
+    """The half-width of the 95 % confidence interval of the mean of `values` (Student's t,
+    n − 1 degrees of freedom); NaN below two values."""
+    n = len(values)
+    if n < 2:
+        return math.nan
+    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / math.sqrt(n))
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson's score interval for a binomial proportion (95 % by default); it stays inside
+    [0, 1] and is not degenerate at 0 or n successes, unlike the normal approximation."""
+    if trials <= 0:
+        return math.nan, math.nan
+    p = successes / trials
+    denom = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def summarize(metrics: Sequence[TrialMetrics], method: str | None = None) -> MethodSummary:
@@ -294,13 +326,15 @@ def summarize(metrics: Sequence[TrialMetrics], method: str | None = None) -> Met
         keys.extend(k for k in m.values() if k not in keys)
     mean: dict[str, float] = {}
     std: dict[str, float] = {}
+    ci95: dict[str, float] = {}
     for k in keys:
         vals = np.asarray([m.values().get(k, math.nan) for m in good], dtype=np.float64)
         vals = vals[np.isfinite(vals)]
         mean[k] = float(vals.mean()) if len(vals) else math.nan
         std[k] = float(vals.std(ddof=1)) if len(vals) > 1 else math.nan
+        ci95[k] = mean_ci95(vals)
     where = dict(Counter(m.hausdorff_context for m in good).most_common())
-    return MethodSummary(name, len(metrics), len(good), mean, std, where)
+    return MethodSummary(name, len(metrics), len(good), mean, std, where, ci95)
 
 
 def summarize_all(metrics: Sequence[TrialMetrics]) -> dict[str, MethodSummary]:

@@ -95,15 +95,25 @@ def metrics_document(result: EvaluationResult, course: Course, config: Config,
     for name, summary in result.summaries.items():
         mean, std = summary.mean, summary.std
         min_dist = {c: _num(mean.get(f"clearance_m.{c}")) for c in classes.obstacle}
+        # the gap per successful trial, for its confidence interval (the mean of these is the
+        # gap of the means only when every trial reached every context: the report keeps the
+        # gap of the means, as the paper's Table II does)
+        gaps = np.asarray([g for t in result.metrics if t.method == name and t.success
+                           if (g := hostile_gap({c: _num(t.clearance_m.get(c))
+                                                 for c in classes.obstacle}, classes))
+                           is not None], dtype=np.float64)
         methods[name] = {
             "success_rate": summary.success_rate,
+            "success_ci95": [_num(v) for v in summary.success_ci95],
             "n_success": summary.n_success,
             "hausdorff_m": _num(mean.get("hausdorff_m")),
             "hausdorff_where": summary.hausdorff_contexts,
             "min_dist_m": min_dist,
             "hostile_minus_nonhostile_m": _num(hostile_gap(min_dist, classes)),
+            "hostile_minus_nonhostile_ci95_m": _num(metric_defs.mean_ci95(gaps)),
             "vel_diff_mps": {c: _num(mean.get(f"speed_diff_mps.{c}")) for c in classes.names},
             "spread": {k: _num(v) for k, v in std.items()},
+            "ci95": {k: _num(v) for k, v in summary.ci95.items()},
             "duration_s": _num(mean.get("duration_s")),
         }
     demo_clearance = clearance_by_context(result.demonstration.poses, footprint, course)
@@ -164,17 +174,24 @@ def tables_markdown(doc: dict[str, Any]) -> str:
              "Metrics (from `vagn.eval.metrics`):", ""]
     lines += ["> " + line for line in (metric_defs.__doc__ or "").strip().splitlines()]
     lines += ["", "Averages over successful trials, ± the standard deviation; – where no trial "
-              "succeeded (or a context was not reached). The paper's column quotes the "
-              "figures the issue cites, for reference.", ""]
+              "succeeded (or a context was not reached). Table I also gives the 95 % "
+              "confidence intervals: Wilson's for the success rate, Student's t for the mean "
+              "Hausdorff distance (`metrics.json` has them for every metric, `ci95`). The "
+              "paper's column quotes the figures the issue cites, for reference.", ""]
     methods = doc["methods"]
     lines += ["## Table I: success rate and Hausdorff distance to the demonstration", "",
-              "| method | success | Hausdorff (m) | set in (trials) | paper: Hausdorff (m) "
-              "| paper: success |",
-              "|---|---|---|---|---|---|"]
+              "| method | success | success 95 % CI | Hausdorff (m) | Hausdorff 95 % CI (m) "
+              "| set in (trials) | paper: Hausdorff (m) | paper: success |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, m in methods.items():
         where = ", ".join(f"{c} {n}" for c, n in m["hausdorff_where"].items()) or "–"
+        lo, hi = m["success_ci95"]
+        interval = "–" if lo is None or hi is None else f"{lo:.0%}–{hi:.0%}"
+        half = m["ci95"].get("hausdorff_m")
         lines.append(f"| {name} | {_fmt(m['success_rate'], pct=True)} ({m['n_success']}) | "
-                     f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | {where} | "
+                     f"{interval} | "
+                     f"{_fmt(m['hausdorff_m'], m['spread'].get('hausdorff_m'))} | "
+                     f"{'–' if half is None else f'± {half:.2f}'} | {where} | "
                      f"{PAPER['hausdorff_m'].get(name, '')} | "
                      f"{PAPER['success_rate'].get(name, '')} |")
     lines += ["", "## Table II: minimum distance to the bins per obstacle context (m)", ""]
