@@ -11,7 +11,8 @@ A stage is skipped when its inputs have not changed: each records, in `OUT/.pipe
 key over its settings, the contents of its input files and vagn's own source (results depend
 on the code as much as on the inputs: after an upgrade or an edit every stage runs again); a
 stage runs again when the key differs or an output is missing (and then every stage after it
-sees new inputs).
+sees new inputs). At the end it logs each stage's wall time (a skipped stage's from the run
+that made its outputs, recorded in its stamp).
 
 The pipeline file (every key optional; unknown keys are errors)::
 
@@ -31,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -130,20 +132,38 @@ class _Stages:
         self.log = log
         self.ran: list[str] = []
         self.skipped: list[str] = []
+        #: per stage: the wall time (s) of its last run, this one's or (skipped) the stamped one
+        self.wall_s: dict[str, float | None] = {}
 
     def run(self, name: str, key: str, outputs: list[Path], work: Callable[[], None]) -> None:
         key = _digest(key, self.code)
         stamp = self.dir / f"{name}.json"
-        if (stamp.is_file() and all(o.exists() for o in outputs)
-                and json.loads(stamp.read_text()).get("key") == key):
-            self.log(f"{name}: up to date")
-            self.skipped.append(name)
-            return
+        if stamp.is_file() and all(o.exists() for o in outputs):
+            stamped = json.loads(stamp.read_text())
+            if stamped.get("key") == key:
+                self.log(f"{name}: up to date")
+                self.skipped.append(name)
+                self.wall_s[name] = stamped.get("wall_s")
+                return
         self.log(f"{name} ...")
         stamp.unlink(missing_ok=True)
+        t0 = time.perf_counter()
         work()
-        write_text(stamp, json.dumps({"key": key}) + "\n")
+        wall_s = time.perf_counter() - t0
+        write_text(stamp, json.dumps({"key": key, "wall_s": round(wall_s, 3)}) + "\n")
         self.ran.append(name)
+        self.wall_s[name] = wall_s
+
+    def timing_lines(self) -> list[str]:
+        """The stages' wall times, one line each, and the total of the stages run now."""
+        lines = []
+        for name, wall_s in self.wall_s.items():
+            when = "" if name in self.ran else " (skipped: up to date; its last run)"
+            shown = "?" if wall_s is None else f"{wall_s:7.1f} s"
+            lines.append(f"  {name:<9} {shown}{when}")
+        total = sum(self.wall_s[n] or 0.0 for n in self.ran)
+        lines.append(f"  {'total':<9} {total:7.1f} s (stages run now)")
+        return lines
 
 
 @dataclass(frozen=True)
@@ -153,6 +173,7 @@ class PipelineResult:
     bundle: Path
     ran: list[str]
     skipped: list[str]
+    wall_s: dict[str, float | None]  #: per stage (s): this run's, or its last run's if skipped
 
 
 def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
@@ -248,7 +269,11 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
                                    str(p.generalisation), course, demo / "manifest.json",
                                    single, *(b / "manifest.json" for b in bundles.values())),
                [report / "metrics.json"], evaluate)
-    return PipelineResult(out, report, bundles["vg"], stages.ran, stages.skipped)
+    log("stage wall times:")
+    for line in stages.timing_lines():
+        log(line)
+    return PipelineResult(out, report, bundles["vg"], stages.ran, stages.skipped,
+                          dict(stages.wall_s))
 
 
 def _single_context_segments(demo_dir: Path, out: Path) -> None:
