@@ -29,9 +29,12 @@ ingest:
     scan_s: 0.2
     image_s: 0.25
     cmd_s: 0.5
-    odom_s: 0.2
+    odom_s: 0.2                    # odometry: farther than this from the step on either side
     planner_cmd_s: 0.5
-  tf_tolerance_s: 0.5              # extrapolation allowed past the ends of a /tf stream
+    period_factor: 1.5             # a slower stream's bound: 1.5 × its median period ...
+    period_cap_s: 1.0              # ... at most 1 s (0 factor: the bounds above as they are)
+  tf_tolerance_s: 0.5              # extrapolation allowed past the ends of a /tf stream, and
+                                   # how far odometry is held past its last message
   local_goal_lookahead_m: 1.0      # the end-to-end baselines' local goal
   pointcloud:                      # PointCloud2 → scan, as pointcloud_to_laserscan
     target_frame: null             # null: the robot's base frame

@@ -112,6 +112,10 @@ def ingest(
         )
     for note in result.notes:
         err_console.print(f"[dim]{note}[/dim]", highlight=False)
+    if result.drop_report:
+        err_console.print(
+            result.drop_report, style="yellow", highlight=False, markup=False, soft_wrap=True
+        )
     dropped = result.dropped.get("total", 0)
     out_console.print(
         f"wrote {result.out}: {result.num_steps} steps ({dropped} dropped)", highlight=False

@@ -76,13 +76,24 @@ class PointCloudConfig:
 
 @dataclass(frozen=True)
 class MaxAgeConfig:
-    """Staleness bounds (s): a stream's latest message older than this does not count."""
+    """Staleness bounds (s): a stream's latest message older than this does not count (for
+    the odometry: a message farther than this from the step, on either side).
+
+    A stream slower than its bound gets `period_factor` × its median period instead, at most
+    `period_cap_s` (`vagn.ingest.sync.staleness_bound`): at one message per period the latest
+    is up to a period old, so a 4.5 Hz odometry under a 0.2 s bound would lose most steps."""
 
     scan_s: float = 0.2
     image_s: float = 0.25
     cmd_s: float = 0.5
     odom_s: float = 0.2
     planner_cmd_s: float = 0.5
+    #: 1.5: room for ±50 % jitter in the intervals, yet below 2, so one lost message (a gap of
+    #: two periods) still counts as stale; 0 keeps the configured bounds as they are
+    period_factor: float = 1.5
+    #: 1 s: an older message no longer tells the robot's state at a step (1.4 m at the
+    #: demonstrator's cement speed); a larger configured bound is still honoured
+    period_cap_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -91,7 +102,8 @@ class IngestConfig:
     #: (height, width) of stored images; the paper downsamples 256×320, we default smaller for CPUs
     image_size: tuple[int, int] = (96, 120)
     max_age: MaxAgeConfig = field(default_factory=MaxAgeConfig)
-    #: how far past the ends of a transform stream tf lookups may extrapolate (s)
+    #: how far past the ends of a transform stream tf lookups may extrapolate (s); also how
+    #: far the odometry is held past a message when only one side of a step has one
     tf_tolerance_s: float = 0.5
     local_goal_lookahead_m: float = 1.0
     pointcloud: PointCloudConfig = field(default_factory=PointCloudConfig)
@@ -102,6 +114,11 @@ class IngestConfig:
             raise VagnError(f"{where}: ingest.image_size must be at least 8×8, got {h}×{w}")
         if self.rate_hz is not None and self.rate_hz <= 0:
             raise VagnError(f"{where}: ingest.rate_hz must be positive")
+        for name, value in dataclasses.asdict(self.max_age).items():
+            if value < 0:
+                raise VagnError(f"{where}: ingest.max_age.{name} must not be negative")
+        if self.tf_tolerance_s < 0:
+            raise VagnError(f"{where}: ingest.tf_tolerance_s must not be negative")
 
 
 @dataclass(frozen=True)

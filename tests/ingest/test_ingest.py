@@ -25,7 +25,9 @@ def expected_cmd(step_ns: int, cmd_times: list[int]) -> tuple[float, float]:
     return cmd_value(latest)
 
 
-def test_steps_follow_the_scans_and_take_the_latest_older_message(tmp_path: Path) -> None:
+def test_steps_follow_the_scans_take_the_latest_command_and_the_pose_at_the_step(
+    tmp_path: Path,
+) -> None:
     ev = basic_events(2.0)
     demo = load([ev.write(tmp_path / "a.bag")], tmp_path / "demo")
     scans = sorted(t for topic, t, _ in ev.items if topic == "/scan")
@@ -33,8 +35,13 @@ def test_steps_follow_the_scans_and_take_the_latest_older_message(tmp_path: Path
     assert demo.stamp_ns.tolist() == scans
     for k, step in enumerate(demo.stamp_ns):
         assert demo.command[k] == pytest.approx(expected_cmd(int(step), cmds))
-        odom_t = max(t for topic, t, _ in ev.items if topic == "/odom" and t <= step)
-        assert demo.pose[k] == pytest.approx(odom_pose(odom_t))
+        # odometry at 50 Hz on both sides of each scan: interpolated at the scan's stamp (the
+        # recorded pose is linear in time, so the interpolation is exact), not the older message
+        assert demo.pose[k] == pytest.approx(odom_pose(int(step)), abs=1e-9)
+        assert demo.pose[k, 0] != pytest.approx(
+            odom_pose(max(t for tp, t, _ in ev.items if tp == "/odom" and t <= step))[0]
+        )
+    assert demo.manifest["streams"]["odom"]["alignment"]["interpolated_steps"] == 20
     assert demo.manifest["dropped_steps"]["total"] == 0
     assert demo.manifest["rate_hz"] == pytest.approx(10.0)
 
@@ -66,19 +73,21 @@ def test_jittered_out_of_order_stamps(tmp_path: Path) -> None:
     demo = load([ev.write(tmp_path / "j.bag")], tmp_path / "demo")
     assert demo.stamp_ns.tolist() == sorted(scan_stamps)
     assert np.all(np.diff(demo.stamp_ns) > 0)
-    odom_times = [T0 + i * MS for i in range(0, 2200, 10)]
-    for k, step in enumerate(demo.stamp_ns):
-        latest = max(t for t in odom_times if t <= step)
-        assert demo.pose[k] == pytest.approx(odom_pose(latest))
+    for k, step in enumerate(demo.stamp_ns):  # odometry at 100 Hz, interpolated at the step
+        assert demo.pose[k] == pytest.approx(odom_pose(int(step)), abs=1e-9)
 
 
 def test_a_stream_that_starts_late_drops_the_early_steps(tmp_path: Path) -> None:
     ev = basic_events(2.0)
     ev.drop(lambda topic, t: topic == "/odom" and t < T0 + 1000 * MS)
     demo = load([ev.write(tmp_path / "late.bag")], tmp_path / "demo")
-    assert demo.stamp_ns[0] >= T0 + 1000 * MS
-    assert demo.manifest["dropped_steps"]["no_odom"] == 10
-    assert demo.num_steps == 10
+    # the scans 0.193 s and 0.093 s before the first odometry hold its pose (within the 0.2 s
+    # bound, as tf holds a transform's end value); the 8 earlier ones have none within it
+    assert demo.stamp_ns[0] == T0 + 807 * MS
+    assert demo.pose[:2] == pytest.approx(np.array([odom_pose(T0 + 1000 * MS)] * 2))
+    assert demo.manifest["streams"]["odom"]["alignment"]["held_steps"] == 2
+    assert demo.manifest["dropped_steps"]["no_odom"] == 8
+    assert demo.num_steps == 12
 
 
 def test_a_gap_longer_than_the_staleness_bound_drops_steps(tmp_path: Path) -> None:

@@ -3,8 +3,9 @@
 Two passes over the bags: `/tf_static` first (so PointCloud2 scans can be placed as they are
 read), then every used topic once. Messages are converted to compact per-stream records as they
 arrive; raw images are resized at once, compressed ones kept as bytes and decoded only for the
-steps that use them. Steps are then taken at the scan stream (or a fixed `--rate`), each stream
-contributing its latest message not newer than the step within its staleness bound.
+steps that use them. Steps are then taken at the scan stream (or a fixed `--rate`): the
+odometry is interpolated at each step's time, every other stream contributes its latest message
+not newer than the step, each within its staleness bound (see `vagn.ingest.sync`).
 """
 
 from __future__ import annotations
@@ -27,13 +28,24 @@ from vagn.ingest import convert as c
 from vagn.ingest.bags import BagFile, TopicInfo, sha256_of
 from vagn.ingest.dataset import FORMAT_VERSION, check_output_dir, write_demo
 from vagn.ingest.plan import clip_windows, local_goals, pruned_starts
-from vagn.ingest.sync import latest_not_newer, sort_stream, uniform_steps
+from vagn.ingest.sync import (
+    Bracket,
+    StalenessBound,
+    bracketing,
+    interpolate_odometry,
+    latest_not_newer,
+    sort_stream,
+    staleness_bound,
+    uniform_steps,
+)
 from vagn.ingest.tf import TfBuffer
 from vagn.ingest.topics import TopicChoice, choose_topics
 
 TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 Progress = Callable[[int], None]
+#: more than this share of the candidate steps dropped: say which stream and why
+DROP_REPORT_FRACTION = 0.2
 
 
 @dataclass
@@ -61,6 +73,9 @@ class IngestResult:
     dropped: dict[str, int]
     topics: dict[str, TopicChoice]
     notes: list[str]
+    #: which stream dropped how many steps and the option that changes it, when more than a
+    #: fifth of the steps were dropped (the CLI prints it)
+    drop_report: str | None = None
 
 
 def ingest(
@@ -85,7 +100,10 @@ def ingest(
         for bag in opened:
             bag.close()
     write_demo(out, arrays, manifest, force)
-    return IngestResult(out, manifest["num_steps"], manifest["dropped_steps"], choices, notes)
+    return IngestResult(
+        out, manifest["num_steps"], manifest["dropped_steps"], choices, notes,
+        manifest["drop_report"],
+    )
 
 
 def _read_all(
@@ -330,18 +348,23 @@ class _Reader:
             duplicates = 0
             step_source = f"rate {ing.rate_hz:g} Hz"
 
-        ages = {
-            "scan": ing.max_age.scan_s,
-            "image": ing.max_age.image_s,
-            "cmd": ing.max_age.cmd_s,
-            "odom": ing.max_age.odom_s,
-            "planner_cmd": ing.max_age.planner_cmd_s,
-            "plan": None,
-        }
-        index = {}
+        bounds = self._staleness_bounds(sorted_streams)
+        index: dict[str, np.ndarray] = {}
         for role, (stamps, _) in sorted_streams.items():
-            age = ages[role]
-            index[role] = latest_not_newer(stamps, steps, None if age is None else int(age * 1e9))
+            if role == "odom":
+                continue
+            bound = bounds.get(role)
+            max_age = None if bound is None else int(round(bound.effective_s * 1e9))
+            index[role] = latest_not_newer(stamps, steps, max_age)
+        # the pose at the step's time, as costmap_2d takes the sensor's pose from tf at the
+        # scan's stamp: interpolated between the odometry on both sides of the step; where only
+        # one side has a message it is held, no farther than tf would hold a transform
+        odom_bound = bounds["odom"].effective_s
+        hold_s = min(odom_bound, ing.tf_tolerance_s)
+        odom_bracket = bracketing(
+            sorted_streams["odom"][0], steps, int(round(odom_bound * 1e9)), int(round(hold_s * 1e9))
+        )
+        index["odom"] = odom_bracket.lo
         required = [r for r in ("scan", "odom", "cmd", "image", "plan") if r in index]
         dropped: dict[str, int] = {"total": 0}
         keep = np.ones(len(steps), dtype=bool)
@@ -351,18 +374,37 @@ class _Reader:
             keep &= ~missing
         dropped["duplicate_time"] = duplicates
         dropped["total"] = int((~keep).sum()) + duplicates
+        candidates = len(steps) + duplicates
         if not keep.any():
             reasons = ", ".join(f"{k} {v}" for k, v in dropped.items() if k != "total" and v)
+            fixes = sorted({fix for _, fix in self._drop_reasons(dropped, bounds, sorted_streams)})
             raise VagnError(
-                f"the bags give zero usable steps ({len(steps) + duplicates} candidate steps "
-                f"dropped: {reasons}); check the topics or raise ingest.max_age"
+                f"the bags give zero usable steps ({candidates} candidate steps dropped: "
+                f"{reasons}); check the topics, or: {'; '.join(fixes)}"
+            )
+        drop_report = None
+        if dropped["total"] > DROP_REPORT_FRACTION * candidates:
+            drop_report = "\n".join(
+                [
+                    f"ingest dropped {dropped['total']} of {candidates} steps "
+                    f"({100 * dropped['total'] / candidates:.0f} %):"
+                ]
+                + [
+                    f"  {why} → {fix}"
+                    for why, fix in self._drop_reasons(dropped, bounds, sorted_streams)
+                ]
             )
         steps = steps[keep]
         index = {role: idx[keep] for role, idx in index.items()}
+        odom_bracket = Bracket(
+            odom_bracket.lo[keep], odom_bracket.hi[keep], odom_bracket.frac[keep],
+            odom_bracket.held[keep],
+        )
         n = len(steps)
 
         ranges = np.stack([scans[i] for i in index["scan"]]).astype(np.float32)
-        odom = np.asarray([sorted_streams["odom"][1][i] for i in index["odom"]], dtype=np.float64)
+        odom_values = np.asarray(sorted_streams["odom"][1], dtype=np.float64)
+        odom = interpolate_odometry(odom_values, odom_bracket)
         pose, velocity = odom[:, :3], odom[:, 3:]
         command = np.asarray([sorted_streams["cmd"][1][i] for i in index["cmd"]], dtype=np.float64)
         planner_command = np.full((n, 2), np.nan)
@@ -391,7 +433,7 @@ class _Reader:
             "has_images": images is not None,
             "has_planner_cmd": bool(np.isfinite(planner_command).any()),
             "topics": self._topics_used(),
-            "streams": self._topic_manifest(),
+            "streams": self._topic_manifest(bounds, odom_bracket, hold_s),
             "frames": {
                 "odom": self.odom_frames[0] if self.odom_frames else None,
                 "base": self._base_frame(),
@@ -413,6 +455,7 @@ class _Reader:
             "plan_clip_radius_m": self.config.local_costmap.plan_clip_radius_m,
             "local_goal_lookahead_m": ing.local_goal_lookahead_m,
             "dropped_steps": dropped,
+            "drop_report": drop_report,
             "skipped_messages": {role: s.invalid for role, s in self.streams.items() if s.invalid},
             "notes": notes,
             "config": self.config.to_dict(),
@@ -430,6 +473,78 @@ class _Reader:
             "images": images,
         }
         return arrays, manifest
+
+    def _staleness_bounds(
+        self, streams: dict[str, tuple[np.ndarray, list[Any]]]
+    ) -> dict[str, StalenessBound]:
+        """role → its staleness bound, scaled to the stream's own period where that is longer
+        (the plan has none: it stays valid until replaced)."""
+        ma = self.config.ingest.max_age
+        configured = {
+            "scan": ma.scan_s,
+            "image": ma.image_s,
+            "cmd": ma.cmd_s,
+            "odom": ma.odom_s,
+            "planner_cmd": ma.planner_cmd_s,
+        }
+        return {
+            role: staleness_bound(stamps, configured[role], ma.period_factor, ma.period_cap_s)
+            for role, (stamps, _) in streams.items()
+            if role in configured
+        }
+
+    def _drop_reasons(
+        self,
+        dropped: dict[str, int],
+        bounds: dict[str, StalenessBound],
+        streams: dict[str, tuple[np.ndarray, list[Any]]],
+    ) -> list[tuple[str, str]]:
+        """(what dropped how many steps, the option that changes it) per reason that did."""
+        what = {
+            "scan": "scan",
+            "odom": "odometry",
+            "cmd": "command",
+            "image": "image",
+        }
+        out = []
+        for key, count in dropped.items():
+            if key == "total" or not count:
+                continue
+            if key == "duplicate_time":
+                out.append(
+                    (
+                        f"{count} scans share their stamp with a later one (it is kept)",
+                        "--rate HZ takes steps at a fixed rate instead",
+                    )
+                )
+                continue
+            role = key.removeprefix("no_")
+            topic = self.choices[role].topic
+            if role == "plan":
+                first = streams["plan"][0][0] / 1e9
+                out.append(
+                    (
+                        f"{count} before the first plan on {topic} (at {first:.3f} s)",
+                        "--plan-topic names another Path topic",
+                    )
+                )
+                continue
+            b = bounds[role]
+            side = "on either side" if role == "odom" else "old"
+            period = (
+                ""
+                if b.median_period_s is None
+                else f"; its median period {b.median_period_s:.3f} s"
+                + (f", bound scaled from {b.configured_s:g} s" if b.scaled else "")
+            )
+            out.append(
+                (
+                    f"{count} without {what[role]} ({topic}) within {b.effective_s:.3f} s "
+                    f"{side}{period}",
+                    f"raise ingest.max_age.{role}_s in the config (--config)",
+                )
+            )
+        return out
 
     def _drop_mirrored_planner_cmd(
         self, sorted_streams: dict[str, tuple[np.ndarray, list[Any]]], notes: list[str]
@@ -459,8 +574,12 @@ class _Reader:
         used.update({topic: "/".join(sorted(t)) for topic, t in self.tf_types.items()})
         return used
 
-    def _topic_manifest(self) -> dict[str, Any]:
-        """role → the topic, type, time source, message count and why it was chosen."""
+    def _topic_manifest(
+        self, bounds: dict[str, StalenessBound], odom: Bracket, hold_s: float
+    ) -> dict[str, Any]:
+        """role → the topic, type, time source, message count, why it was chosen, its
+        staleness bound (and why) and, for the odometry, how steps were aligned to it."""
+        ma = self.config.ingest.max_age
         out = {}
         for role, ch in self.choices.items():
             s = self.streams[role]
@@ -479,6 +598,36 @@ class _Reader:
             }
             if role == "image":
                 entry["encodings"] = dict(self.image_encodings)
+            b = bounds.get(role)
+            if b is None:
+                entry["max_age"] = None
+            else:
+                period = "n/a" if b.median_period_s is None else f"{b.median_period_s:.3f} s"
+                entry["max_age"] = {
+                    "configured_s": b.configured_s,
+                    "median_period_s": b.median_period_s,
+                    "effective_s": b.effective_s,
+                    "scaled": b.scaled,
+                    "why": (
+                        "unused: the steps are the scans"
+                        if role == "scan" and self.config.ingest.rate_hz is None
+                        else f"scaled: the topic's median period {period} is longer than "
+                        f"ingest.max_age.{role}_s {b.configured_s:g} s, so the bound is "
+                        f"{ma.period_factor:g} × the period (at most {ma.period_cap_s:g} s)"
+                        if b.scaled
+                        else f"ingest.max_age.{role}_s (the topic's median period: {period})"
+                    ),
+                }
+            if role == "odom":
+                entry["alignment"] = {
+                    "method": "interpolated at the step's time between the messages on both "
+                    "sides within max_age (x, y and velocity linearly, yaw the shorter way "
+                    f"round); with a message on one side only, held up to {hold_s:.3f} s "
+                    "(the smaller of max_age and ingest.tf_tolerance_s)",
+                    "interpolated_steps": int(odom.interpolated.sum()),
+                    "held_steps": int(odom.held.sum()),
+                    "exact_steps": int((~odom.interpolated & ~odom.held).sum()),
+                }
             out[role] = entry
         return out
 
