@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import subprocess
 from pathlib import Path
@@ -14,7 +15,15 @@ from tests.sim.courses import straight_course_dict
 from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest import Demo, ingest
-from vagn.sim.simulate import FORMATS, SimulationResult, simulate
+from vagn.ingest.recording import SIMULATION_TOPIC
+from vagn.sim.course import Course
+from vagn.sim.simulate import (
+    FORMATS,
+    SimulationResult,
+    course_sha256,
+    simulate,
+    simulation_record,
+)
 
 SUFFIX = {"ros1": ".bag", "ros2-sqlite3": "", "ros2-mcap": "", "mcap": ".mcap",
           "mcap-ros1": ".mcap"}
@@ -51,10 +60,12 @@ def test_bags_round_trip_through_ingest(tmp_path: Path, course_file: Path, fmt: 
     assert np.array_equal(demo.stamp_ns, sim.stamps_ns)
     assert np.array_equal(demo.command, sim.commands)  # the human's, from /joy_teleop/cmd_vel
     assert demo.planner_command is None or np.isnan(demo.planner_command).all()
-    # odometry runs at 50 Hz, scans at 20 Hz: a step takes the latest odometry, ≤ 10 ms old
+    # odometry runs at 50 Hz, scans at 20 Hz: the pose is interpolated at the step (within
+    # 0.3 mm and 1 mrad here; the latest older message was up to 14 mm and 29 mrad off), the
+    # velocity is the nearer message's (≤ 10 ms away)
     expected = _odom(sim.poses, (0.8, 1.5, 0.0))
-    assert demo.pose[:, :2] == pytest.approx(expected[:, :2], abs=0.015)
-    assert demo.pose[:, 2] == pytest.approx(expected[:, 2], abs=0.04)
+    assert demo.pose[:, :2] == pytest.approx(expected[:, :2], abs=0.002)
+    assert demo.pose[:, 2] == pytest.approx(expected[:, 2], abs=0.005)
     assert demo.velocity[:, 0] == pytest.approx(sim.velocities[:, 0], abs=0.02)
     assert demo.velocity[:, 2] == pytest.approx(sim.velocities[:, 1], abs=0.25)
     assert demo.manifest["plan_source"].startswith("topic /move_base/NavfnROS/plan")
@@ -63,6 +74,63 @@ def test_bags_round_trip_through_ingest(tmp_path: Path, course_file: Path, fmt: 
     # a closed corridor: every beam hits a wall or a bin within the course's diagonal
     assert np.isfinite(demo.scan_ranges).all()
     assert demo.scan_ranges.min() > 0.2 and demo.scan_ranges.max() < math.hypot(6.0, 3.0)
+    # which course and seed made the bag, carried into the manifest; not taken for any role
+    rec = demo.recorded_by
+    assert rec is not None and rec.simulator == "vagn"
+    assert (demo.recorded_course, rec.course_file, demo.recorded_seed) == (
+        "straight", "straight.yaml", 0
+    )
+    assert demo.recorded_course_sha256 == course_sha256(Course.from_yaml(course_file))
+    assert rec.sim_config_sha256 == simulation_record(
+        Course.from_yaml(course_file), 0, Config()
+    ).sim_config_sha256
+    assert SIMULATION_TOPIC not in demo.manifest["topics"]
+    assert SIMULATION_TOPIC not in [s["topic"] for s in demo.manifest["streams"].values()]
+    assert _latched(result.bag, result.storage, SIMULATION_TOPIC)
+    assert not _latched(result.bag, result.storage, "/odom")
+
+
+def _latched(bag: Path, storage: str, topic: str) -> bool:
+    """Whether the bag records `topic` as published latched (ROS1 header, ROS2 durability)."""
+    if storage == "ros1":
+        from rosbags.rosbag1 import Reader as Ros1Reader
+
+        with Ros1Reader(bag) as r1:
+            return any(
+                getattr(c.ext, "latching", None) == 1 for c in r1.connections if c.topic == topic
+            )
+    if storage in ("ros2-sqlite3", "ros2-mcap", "mcap-ros2"):
+        from rosbags.interfaces import QosDurability
+        from rosbags.rosbag2 import Reader as Ros2Reader
+
+        with Ros2Reader(bag) as r2:
+            return any(
+                q.durability == QosDurability.TRANSIENT_LOCAL
+                for c in r2.connections
+                if c.topic == topic
+                for q in getattr(c.ext, "offered_qos_profiles", ())
+            )
+    from mcap.reader import make_reader
+
+    with bag.open("rb") as f:
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        return any(
+            ch.metadata.get("latching") == "1" for ch in summary.channels.values() if ch.topic == topic
+        )
+
+
+def test_course_sha256_is_of_the_content_not_the_file(tmp_path: Path, course_file: Path) -> None:
+    course = Course.from_yaml(course_file)
+    data = yaml.safe_load(course_file.read_text())
+    same = tmp_path / "elsewhere.yaml"  # other path, key order, formatting and description
+    same.write_text(yaml.safe_dump({"description": "moved", **data}, sort_keys=False, indent=4))
+    assert course_sha256(Course.from_yaml(same)) == course_sha256(course)
+    data["obstacles"][0]["x"] += 0.01
+    moved = tmp_path / "moved.yaml"
+    moved.write_text(yaml.safe_dump(data))
+    assert course_sha256(Course.from_yaml(moved)) != course_sha256(course)
+    assert course_sha256(Course.from_yaml()) != course_sha256(course)
 
 
 def test_ground_truth_segments_cover_every_step(tmp_path: Path, course_file: Path) -> None:
@@ -136,8 +204,16 @@ def test_ros1_bag_reads_with_ros_own_rosbag(tmp_path: Path, course_file: Path) -
         "for topic, msg, t in b.read_messages():\n"
         "    c[topic] += 1\n"
         "    if topic == '/front/scan': n = len(msg.ranges)\n"
-        "print(c['/front/scan'], c['/joy_teleop/cmd_vel'], c['/camera/image_raw'], n)"
+        "    if topic == '/vagn/simulation': sim = json.loads(msg.data)\n"
+        "latched = [x.header.get('latching') for x in b._get_connections(topics='/vagn/simulation')]\n"
+        "print(c['/front/scan'], c['/joy_teleop/cmd_vel'], c['/camera/image_raw'], n)\n"
+        "print(json.dumps({'sim': sim, 'latched': [x.decode() for x in latched]}))"
     )
+    script = script.replace("import rosbag,", "import json, rosbag,")
     out = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, check=True)
     steps = result.demonstration.num_steps
-    assert out.stdout.split() == [str(steps), str(steps), str(steps), "720"]
+    counts, sim = out.stdout.splitlines()
+    assert counts.split() == [str(steps), str(steps), str(steps), "720"]
+    read = json.loads(sim)
+    assert read["latched"] == ["1"]
+    assert read["sim"]["course"] == "straight" and read["sim"]["seed"] == 0

@@ -28,6 +28,7 @@ from vagn.ingest import convert as c
 from vagn.ingest.bags import BagFile, TopicInfo, sha256_of
 from vagn.ingest.dataset import FORMAT_VERSION, check_output_dir, write_demo
 from vagn.ingest.plan import clip_windows, local_goals, pruned_starts
+from vagn.ingest.recording import SIMULATION_TOPIC, STRING_TYPE, RecordedBy
 from vagn.ingest.sync import (
     Bracket,
     StalenessBound,
@@ -125,6 +126,7 @@ def _read_all(
         reader = _Reader(config, choices, topics)
         wanted = {ch.topic: set(ch.msgtypes) for ch in choices.values()}
         wanted.setdefault(TF_TOPIC, set(c.TF_TYPES))
+        wanted.setdefault(SIMULATION_TOPIC, {STRING_TYPE})
         if on_total is not None:
             on_total(sum(topics[t].count for t in wanted if t in topics))
         for bag in opened:
@@ -132,6 +134,7 @@ def _read_all(
         for bag in opened:
             reader.read(bag, wanted, progress)
         arrays, manifest = reader.build(notes)
+        manifest["recorded_by"] = reader.recorded_by(opened, notes)
         manifest["sources"] = [
             {
                 "path": str(b.path.resolve()),
@@ -186,6 +189,8 @@ class _Reader:
         self.plan_frame: str | None = None
         self.image_encodings: Counter[str] = Counter()
         self.tf_types: dict[str, set[str]] = {}
+        self.records: dict[Path, set[RecordedBy]] = {}
+        self.bad_records: list[str] = []
 
     # -- reading -----------------------------------------------------------------------------
     def read_static_tf(self, bag: BagFile) -> None:
@@ -206,7 +211,9 @@ class _Reader:
         pending = 0
         for topic, msgtype, record_ns, msg in bag.messages(wanted):
             role = self.role_of.get(topic)
-            if role is None:  # /tf
+            if topic == SIMULATION_TOPIC and role is None:
+                self._simulation_record(bag, msg)
+            elif role is None:  # /tf
                 self.tf_types.setdefault(topic, set()).add(msgtype)
                 for parent, child, stamp, t, q in c.transforms(msg):
                     self.tf.add(parent, child, stamp, t, q, static=False)
@@ -218,6 +225,31 @@ class _Reader:
                 pending = 0
         if progress is not None and pending:
             progress(pending)
+
+    def _simulation_record(self, bag: BagFile, msg: Any) -> None:
+        where = f"{bag.path}: {SIMULATION_TOPIC}"
+        try:
+            record = RecordedBy.from_json(str(msg.data), where)
+        except VagnError as err:  # a damaged record only loses the record, not the demo
+            self.bad_records.append(f"{err}; ignored")
+            return
+        self.records.setdefault(bag.path, set()).add(record)
+
+    def recorded_by(self, bags: list[BagFile], notes: list[str]) -> dict[str, Any] | None:
+        """The simulation that made the bags (see `vagn.ingest.recording`), when every bag
+        says the same one; None for a real robot's bags."""
+        notes.extend(self.bad_records)
+        records = [self.records.get(b.path, set()) for b in bags]
+        if not any(records):
+            return None
+        distinct = set().union(*records)
+        if len(distinct) == 1 and all(records):
+            return next(iter(distinct)).to_dict()
+        notes.append(
+            f"the bags' {SIMULATION_TOPIC} records disagree or some bags have none: the demo's "
+            "recorded_by is left null"
+        )
+        return None
 
     def _stamp(self, stream: _Stream, msg: Any, record_ns: int) -> int:
         stamp = c.header_stamp_ns(msg)

@@ -33,6 +33,7 @@ import numpy as np
 
 from vagn.atomic import replace_path, temporary_sibling
 from vagn.errors import VagnError
+from vagn.ingest.recording import RecordedBy
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -105,6 +106,33 @@ class Demo:
     @property
     def has_images(self) -> bool:
         return self.images is not None
+
+    @property
+    def recorded_by(self) -> RecordedBy | None:
+        """The simulation that made the demo's bags (`vagn simulate`'s course and seed), or
+        None for a real robot's bags (and demos ingested before vagn recorded it)."""
+        data = self.manifest.get("recorded_by")
+        if data is None:
+            return None
+        return RecordedBy.from_dict(data, f"{self.path / MANIFEST}: recorded_by")
+
+    @property
+    def recorded_course(self) -> str | None:
+        """The name of the course the demonstration was simulated on (None: a real bag)."""
+        rec = self.recorded_by
+        return None if rec is None else rec.course
+
+    @property
+    def recorded_course_sha256(self) -> str | None:
+        """`vagn.sim.simulate.course_sha256` of that course (None: a real bag)."""
+        rec = self.recorded_by
+        return None if rec is None else rec.course_sha256
+
+    @property
+    def recorded_seed(self) -> int | None:
+        """The `vagn simulate --seed` that made the demonstration (None: a real bag)."""
+        rec = self.recorded_by
+        return None if rec is None else rec.seed
 
     def plan(self, step: int) -> np.ndarray:
         """Step `step`'s clipped plan, M×3 (x, y, yaw) in the odometry frame."""
@@ -223,9 +251,20 @@ class Demo:
             f"  scan: {m['scan']['num_beams']} beams, mounting from {m['scan']['mounting']['source']}",
             f"  images: {'{}×{}'.format(*m['image_size']) if self.has_images else 'none'}",
             f"  plan: {m.get('plan_source', '?')}",
+            "  recorded by: " + _recorded_line(self.recorded_by),
             f"  command: mean |v| {speed.mean():.2f} m/s, max {speed.max():.2f} m/s",
         ]
         return "\n".join(lines)
+
+
+def _recorded_line(rec: RecordedBy | None) -> str:
+    if rec is None:
+        return "a robot (no simulation record in the bags)"
+    file = f" ({rec.course_file})" if rec.course_file else ""
+    return (
+        f"{rec.simulator} simulate, course '{rec.course}'{file} sha256 "
+        f"{rec.course_sha256[:12]}…, seed {rec.seed}"
+    )
 
 
 def write_demo(

@@ -12,7 +12,16 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
+import yaml
 from mcap.writer import Writer as McapWriter
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
@@ -20,6 +29,24 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from vagn.ingest.bags import ROS1_EXTRA_TYPES
+
+_NO_TIME = QosTime(0, 0)
+#: a latched publisher in ROS2: keep the last message, reliable, transient local
+_LATCHED_QOS = Qos(
+    QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+    _NO_TIME, _NO_TIME, QosLiveliness.AUTOMATIC, _NO_TIME, False,
+)
+_LATCHED_QOS_YAML = {
+    "history": "keep_last",
+    "depth": 1,
+    "reliability": "reliable",
+    "durability": "transient_local",
+    "deadline": {"sec": 0, "nsec": 0},
+    "lifespan": {"sec": 0, "nsec": 0},
+    "liveliness": "automatic",
+    "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+    "avoid_ros_namespace_conventions": False,
+}
 
 Storage = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"]
 STORAGES: tuple[Storage, ...] = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2")
@@ -81,13 +108,23 @@ class BagWriter:
             self._writer.start(profile="ros1" if self._ros1 else "ros2", library="vagn")
             self._schemas: dict[str, int] = {}
 
-    def add_topic(self, topic: str, msgtype: str) -> Any:
-        """Register a connection (topic, type); a topic may get several connections."""
+    def add_topic(self, topic: str, msgtype: str, *, latched: bool = False) -> Any:
+        """Register a connection (topic, type); a topic may get several connections.
+
+        `latched`: published latched, as ROS1's `latching=1` connection header and ROS2's
+        transient-local durability record it (`rosbag play` then republishes it so)."""
         key = (topic, msgtype)
         if key in self._topics:
             return self._topics[key]
-        if self.storage == "ros1" or self.storage in ("ros2-sqlite3", "ros2-mcap"):
-            conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+        if self.storage == "ros1":
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore, latching=1 if latched else None
+            )
+        elif self.storage in ("ros2-sqlite3", "ros2-mcap"):
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore,
+                offered_qos_profiles=[_LATCHED_QOS] if latched else (),
+            )
         else:
             if msgtype not in self._schemas:
                 text, _ = self.typestore.generate_msgdef(
@@ -98,18 +135,27 @@ class BagWriter:
                     encoding="ros1msg" if self._ros1 else "ros2msg",
                     data=text.encode(),
                 )
+            metadata = {}
+            if latched:  # what ROS1's mcap conversion and rosbag2's mcap storage write
+                metadata = (
+                    {"latching": "1"}
+                    if self._ros1
+                    else {"offered_qos_profiles": yaml.safe_dump([_LATCHED_QOS_YAML])}
+                )
             conn = self._writer.register_channel(
                 topic=topic,
                 message_encoding="ros1" if self._ros1 else "cdr",
                 schema_id=self._schemas[msgtype],
+                metadata=metadata,
             )
         self._topics[key] = conn
         return conn
 
-    def write(self, topic: str, stamp_ns: int, message: Any) -> None:
-        """Write one message with record time `stamp_ns` (the connection is added on first use)."""
+    def write(self, topic: str, stamp_ns: int, message: Any, *, latched: bool = False) -> None:
+        """Write one message with record time `stamp_ns` (the connection is added on first use,
+        latched if `latched`)."""
         msgtype = message.__msgtype__
-        conn = self.add_topic(topic, msgtype)
+        conn = self.add_topic(topic, msgtype, latched=latched)
         if self._ros1:
             data = self.typestore.serialize_ros1(message, msgtype)
         else:

@@ -203,3 +203,7 @@ def pose_stamped(ts: Typestore, stamp_ns: int, frame_id: str, x: float, y: float
     return ts.types["geometry_msgs/msg/PoseStamped"](
         header=header(ts, stamp_ns, frame_id), pose=_pose(ts, x, y, yaw)
     )
+
+
+def string(ts: Typestore, text: str) -> Any:
+    return ts.types["std_msgs/msg/String"](data=text)

@@ -5,23 +5,31 @@ The bag is laid out like a Jackal's recording: `/front/scan` (LaserScan), `/came
 `/joy_teleop/cmd_vel` and, as twist_mux passes them on, on `/cmd_vel`; `/odom` (Odometry in
 `odom`), `/tf` (odom→base_link with the odometry, map→odom from the localizer), `/tf_static`
 (the laser and camera mounts), the global plan on `/move_base/NavfnROS/plan` (map frame,
-republished periodically) and the goal on `/move_base_simple/goal`. Beside the bag the ground
+republished periodically), the goal on `/move_base_simple/goal`, and on `/vagn/simulation` one
+latched `std_msgs/String` saying which course (name, file, sha256 of its content) and seed made
+the bag (`vagn.ingest.recording`; ingest carries it into the demo's manifest). Beside the bag the ground
 truth goes into a `segments.yaml` (the format `vagn segment --manual` reads), and optionally a
 picture of the run. Everything is written to temporary siblings and renamed into place.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from vagn import __version__
 from vagn.atomic import remove_path, replace_path, temporary_sibling
 from vagn.config import Config
 from vagn.errors import VagnError
+from vagn.ingest.recording import SIMULATION_TOPIC, RecordedBy
 from vagn.segment.segments import from_labels
 from vagn.sim import messages as m
 from vagn.sim.bagwrite import STORAGES, BagWriter, Storage
@@ -45,8 +53,40 @@ TOPICS = {
     "odom": "/odom",
     "plan": "/move_base/NavfnROS/plan",
     "goal": "/move_base_simple/goal",
+    "simulation": SIMULATION_TOPIC,
 }
 BASE_FRAME, ODOM_FRAME, MAP_FRAME = "base_link", "odom", "map"
+
+
+def _sha256_of_json(data: Any) -> str:
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def course_sha256(course: Course) -> str:
+    """sha256 of a course's canonical content: every parsed field but where it was read from, as
+    sorted JSON. Formatting, comments, key order, the description and the file's path do not
+    change it; any wall, bin, region, start or goal does."""
+    data = dataclasses.asdict(course)  # nested bins and regions too
+    del data["source"]
+    return _sha256_of_json(data)
+
+
+def simulation_record(course: Course, seed: int, config: Config) -> RecordedBy:
+    """What `vagn simulate` writes on `/vagn/simulation`: the course, the seed and a hash of
+    the robot and simulator configuration that made the bag."""
+    source = course.source
+    file = Path(source).name if source and not source.startswith("<") else None
+    cfg = config.to_dict()
+    return RecordedBy(
+        simulator="vagn",
+        vagn_version=__version__,
+        course=course.name,
+        course_file=file,
+        course_sha256=course_sha256(course),
+        seed=int(seed),
+        sim_config_sha256=_sha256_of_json({"robot": cfg["robot"], "sim": cfg["sim"]}),
+    )
 
 
 @dataclass(frozen=True)
@@ -167,7 +207,7 @@ def simulate(
     tmp_bag = temporary_sibling(out, directory=False)
     try:
         with BagWriter(tmp_bag, kind) as bag:
-            recorder = _Recorder(bag, sim, config)
+            recorder = _Recorder(bag, sim, config, simulation_record(the_course, seed, config))
             demo = demonstrate(sim, seed, recorder.on_step)
         truth = from_labels(
             the_course.context_names, demo.stamps_ns, demo.contexts, sim.step_dt_s,
@@ -195,8 +235,11 @@ def simulate(
 class _Recorder:
     """Writes every stream of one demonstration run into a bag, at its own rate."""
 
-    def __init__(self, bag: BagWriter, sim: Simulator, config: Config) -> None:
+    def __init__(
+        self, bag: BagWriter, sim: Simulator, config: Config, record: RecordedBy
+    ) -> None:
         self.bag, self.sim, self.ts = bag, sim, bag.typestore
+        self.record = record
         s = config.sim
         self.odom_every = max(1, round(s.physics_rate_hz / s.odom_rate_hz))
         self.map_every = max(1, round(s.physics_rate_hz / 10.0))  # the localizer at 10 Hz
@@ -259,6 +302,7 @@ class _Recorder:
 
     def _start(self, obs: Observation) -> None:
         ts, bag, t = self.ts, self.bag, obs.stamp_ns
+        bag.write(TOPICS["simulation"], t, m.string(ts, self.record.to_json()), latched=True)
         lx, ly, lz = self.lidar.mount_xyz_m
         cx, cy, cz = self.camera.mount_xyz_m
         pitch = self.camera.pitch_rad
