@@ -6,7 +6,7 @@ A demo directory holds `manifest.json` and one `.npy` file per synchronized per-
 |----------------------|---------|-----------|----------------------------------------------------------|
 | stamp_ns.npy         | int64   | N         | step time (ns, strictly increasing)                      |
 | scan_ranges.npy      | float32 | N×B       | laser ranges (m); +inf where costmap_2d marks nothing    |
-| pose.npy             | float64 | N×3       | x_m, y_m, yaw_rad of the robot in the odometry frame     |
+| pose.npy             | float64 | N×3       | x_m, y_m, yaw_rad in the odometry frame, at the step     |
 | velocity.npy         | float64 | N×3       | vx_mps, vy_mps, vth_radps measured (robot frame)         |
 | command.npy          | float64 | N×2       | demonstrated v_mps, w_radps (the human's command)        |
 | planner_command.npy  | float64 | N×2       | move_base's own command; NaN where none was fresh        |
@@ -16,7 +16,8 @@ A demo directory holds `manifest.json` and one `.npy` file per synchronized per-
 | images.npy           | uint8   | N×H×W×3   | RGB camera images (only when the demo has a camera)      |
 
 The scan geometry (angles, range limits) and the laser's mounting on the robot are in the
-manifest's `scan` entry. Directories are written to a temporary sibling and renamed into place,
+manifest's `scan` entry; how each stream was aligned to the steps in its `streams` entry; the
+simulation that made the bags, if one did, in `recorded_by` (`Demo.recorded_by`). Directories are written to a temporary sibling and renamed into place,
 so a failed write never leaves a half-written or damaged demo.
 """
 
