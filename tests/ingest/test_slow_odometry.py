@@ -15,6 +15,7 @@ from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest import Demo, ingest
 from vagn.ingest.sync import latest_not_newer
+from vagn.sim import messages as m
 
 
 @pytest.fixture(scope="module")
@@ -151,3 +152,17 @@ def test_negative_staleness_settings_are_rejected() -> None:
         Config.from_dict({"ingest": {"max_age": {"period_factor": -1.0}}})
     with pytest.raises(VagnError, match="unknown key 'ingest.max_age.period_s'"):
         Config.from_dict({"ingest": {"max_age": {"period_s": 1.0}}})
+
+
+def test_steps_before_the_first_plan_name_the_plan_topic(tmp_path: Path) -> None:
+    ev = basic_events(2.0, plan=False)
+    xs = np.linspace(0.0, 8.0, 161)
+    plan = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    late = T0 + 1200 * MS
+    ev.add("/move_base/NavfnROS/plan", late, lambda ts: m.path(ts, late, "odom", plan))
+    result = ingest([ev.write(tmp_path / "p.bag")], tmp_path / "demo", Config.from_yaml())
+    assert result.drop_report is not None
+    assert result.drop_report.splitlines()[1] == (
+        "  12 before the first plan on /move_base/NavfnROS/plan (1.193 s after the first step)"
+        " → --plan-topic names another Path topic"
+    )

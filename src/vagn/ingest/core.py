@@ -407,9 +407,10 @@ class _Reader:
         dropped["duplicate_time"] = duplicates
         dropped["total"] = int((~keep).sum()) + duplicates
         candidates = len(steps) + duplicates
+        first = int(steps[0]) if len(steps) else 0
         if not keep.any():
             reasons = ", ".join(f"{k} {v}" for k, v in dropped.items() if k != "total" and v)
-            fixes = sorted({fix for _, fix in self._drop_reasons(dropped, bounds, sorted_streams)})
+            fixes = sorted({fix for _, fix in self._drop_reasons(dropped, bounds, sorted_streams, first)})
             raise VagnError(
                 f"the bags give zero usable steps ({candidates} candidate steps dropped: "
                 f"{reasons}); check the topics, or: {'; '.join(fixes)}"
@@ -423,7 +424,7 @@ class _Reader:
                 ]
                 + [
                     f"  {why} → {fix}"
-                    for why, fix in self._drop_reasons(dropped, bounds, sorted_streams)
+                    for why, fix in self._drop_reasons(dropped, bounds, sorted_streams, first)
                 ]
             )
         steps = steps[keep]
@@ -530,6 +531,7 @@ class _Reader:
         dropped: dict[str, int],
         bounds: dict[str, StalenessBound],
         streams: dict[str, tuple[np.ndarray, list[Any]]],
+        first_step_ns: int,
     ) -> list[tuple[str, str]]:
         """(what dropped how many steps, the option that changes it) per reason that did."""
         what = {
@@ -553,10 +555,15 @@ class _Reader:
             role = key.removeprefix("no_")
             topic = self.choices[role].topic
             if role == "plan":
-                first = streams["plan"][0][0] / 1e9
+                plans = streams["plan"][0]
+                when = (
+                    f"{(plans[0] - first_step_ns) / 1e9:.3f} s after the first step"
+                    if len(plans)
+                    else "none usable"
+                )
                 out.append(
                     (
-                        f"{count} before the first plan on {topic} (at {first:.3f} s)",
+                        f"{count} before the first plan on {topic} ({when})",
                         "--plan-topic names another Path topic",
                     )
                 )
@@ -652,10 +659,11 @@ class _Reader:
                 }
             if role == "odom":
                 entry["alignment"] = {
-                    "method": "interpolated at the step's time between the messages on both "
-                    "sides within max_age (x, y and velocity linearly, yaw the shorter way "
-                    f"round); with a message on one side only, held up to {hold_s:.3f} s "
-                    "(the smaller of max_age and ingest.tf_tolerance_s)",
+                    "method": "the pose interpolated at the step's time between the messages "
+                    "on both sides within max_age (x and y linearly, yaw the shorter way "
+                    "round), the velocity the nearer message's; with a message on one side "
+                    f"only, held up to {hold_s:.3f} s (the smaller of max_age and "
+                    "ingest.tf_tolerance_s)",
                     "interpolated_steps": int(odom.interpolated.sum()),
                     "held_steps": int(odom.held.sum()),
                     "exact_steps": int((~odom.interpolated & ~odom.held).sum()),
