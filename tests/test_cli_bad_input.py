@@ -210,8 +210,7 @@ def test_evaluate_refuses_a_real_bags_demo_without_course_and_demonstrator(
 
 def test_evaluate_refuses_a_demo_recorded_on_another_course(
         tmp_path: Path, good_bag: Path) -> None:
-    from vagn.eval.provenance import course_sha256
-    from vagn.sim.course import Course
+    from vagn.sim.course import Course, course_sha256
 
     jackal = Course.from_yaml(COURSES / "jackal_course.yaml")
     demo = _evaluate_demo(tmp_path, good_bag, {

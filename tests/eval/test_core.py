@@ -15,7 +15,8 @@ from tests.sim.courses import straight_course, straight_course_dict
 from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.eval.core import TRIAL_SEED_MIN, evaluate, trial_seeds
-from vagn.eval.provenance import RECORDED_BY, course_sha256
+from vagn.eval.provenance import RECORDED_BY
+from vagn.sim.course import course_sha256
 from vagn.sim.world import Simulator
 
 

@@ -43,12 +43,12 @@ from vagn.eval.closed_loop import (
     trial_from_demo,
 )
 from vagn.eval.metrics import summarize_all, trial_metrics
-from vagn.eval.provenance import course_sha256, evaluation_course, recorded_course
+from vagn.eval.provenance import evaluation_course, recorded_course
 from vagn.eval.report import write_report
 from vagn.eval.result import EvaluationResult
 from vagn.ingest import Demo
 from vagn.runtime.bundle import load_bundle
-from vagn.sim.course import Course
+from vagn.sim.course import Course, course_sha256
 from vagn.tune.library import Library
 
 START_JITTER_M = 0.05

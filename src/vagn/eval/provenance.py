@@ -19,19 +19,15 @@ its path): two courses of one name but other bins do not match.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vagn.errors import VagnError
-from vagn.sim.course import COURSES_DIR, Course
+from vagn.sim.course import COURSES_DIR, Course, course_sha256
 
 RECORDED_BY = "recorded_by"  #: the manifest's key: {course, course_sha256, seed}, or null
-_HASH_DOMAIN = "vagn.course.v1"
 
 
 @dataclass(frozen=True)
@@ -44,29 +40,6 @@ class RecordedCourse:
 
     def describe(self) -> str:
         return f"course '{self.name}' (sha256 {self.sha256[:12]}…, seed {self.seed})"
-
-
-def course_sha256(course: Course) -> str:
-    """The digest identifying a course: over its name and every field that makes the world
-    (canonical JSON: floats as Python writes them, keys sorted), not over `source` (where it
-    was read from) nor anything the loader drops (comments, `description`)."""
-    fields = {f.name: getattr(course, f.name) for f in dataclasses.fields(course)
-              if f.name != "source"}
-    doc = json.dumps([_HASH_DOMAIN, _plain(fields)], sort_keys=True, separators=(",", ":"),
-                     allow_nan=False)
-    return hashlib.sha256(doc.encode()).hexdigest()
-
-
-def _plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (tuple, list)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float):
-        return float(value)
-    return value
 
 
 def recorded_course(demo: Any) -> RecordedCourse | None:

@@ -125,7 +125,7 @@ class Demo:
 
     @property
     def recorded_course_sha256(self) -> str | None:
-        """`vagn.sim.simulate.course_sha256` of that course (None: a real bag)."""
+        """`vagn.sim.course.course_sha256` of that course (None: a real bag)."""
         rec = self.recorded_by
         return None if rec is None else rec.course_sha256
 

@@ -29,7 +29,7 @@ class RecordedBy:
     vagn_version: str
     course: str  #: the course's name
     course_file: str | None  #: its file's name, None for a course built in code
-    course_sha256: str  #: `vagn.sim.simulate.course_sha256`: the course's canonical content
+    course_sha256: str  #: `vagn.sim.course.course_sha256`: the course's canonical content
     seed: int  #: `vagn simulate --seed`
     sim_config_sha256: str | None  #: the config's robot and sim sections (canonical JSON)
 

@@ -11,7 +11,10 @@ truth from `Course.context_at`.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import itertools
+import json
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -308,3 +311,15 @@ class _Reader:
             height,
             self.choice(item["class"], f"{key}.class", OBSTACLE_CLASSES),
         )
+
+
+def course_sha256(course: Course) -> str:
+    """The digest that identifies a course: sha256 of every parsed field but where it was read
+    from (`source`), as sorted JSON. Formatting, comments, key order, the description and the
+    file's path do not change it; any wall, terrain, bin or its class, context region, start or
+    goal does, and so does the name. `vagn simulate` records it in the bag and `vagn evaluate`
+    compares it with the course it is given."""
+    data = dataclasses.asdict(course)  # nested bins and regions too
+    del data["source"]
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -14,7 +14,6 @@ picture of the run. Everything is written to temporary siblings and renamed into
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -33,7 +32,7 @@ from vagn.ingest.recording import SIMULATION_TOPIC, RecordedBy
 from vagn.segment.segments import from_labels
 from vagn.sim import messages as m
 from vagn.sim.bagwrite import STORAGES, BagWriter, Storage
-from vagn.sim.course import Course
+from vagn.sim.course import Course, course_sha256
 from vagn.sim.demonstrator import Demonstrator, DemoPath, demonstrator_path
 from vagn.sim.world import Observation, Simulator, StepResult
 
@@ -61,15 +60,6 @@ BASE_FRAME, ODOM_FRAME, MAP_FRAME = "base_link", "odom", "map"
 def _sha256_of_json(data: Any) -> str:
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def course_sha256(course: Course) -> str:
-    """sha256 of a course's canonical content: every parsed field but where it was read from, as
-    sorted JSON. Formatting, comments, key order, the description and the file's path do not
-    change it; any wall, bin, region, start or goal does."""
-    data = dataclasses.asdict(course)  # nested bins and regions too
-    del data["source"]
-    return _sha256_of_json(data)
 
 
 def simulation_record(course: Course, seed: int, config: Config) -> RecordedBy:
