@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
+from tests.planners.dwa_reference import reference_plan
 from tests.sim.courses import straight_course
 from vagn.config import Config
 from vagn.errors import VagnError
@@ -165,16 +166,30 @@ def test_planner_commands_equal_the_reference_model() -> None:
 
 
 def test_dwa_local_planner_is_supported() -> None:
+    """The controller's dwa_local_planner command on a closed-loop step is the one the slow
+    per-step reference (written from the spec, `tests/planners/dwa_reference.py`) chooses on
+    that step's costmap, plan and odometry (≈ 3 s a call: two steps are checked, the first
+    and one in motion with the bin in the window)."""
     cfg = Config().with_overrides(planner={"name": "dwa_local_planner"})
     ctl = dwa_controller(cfg)
     assert ctl.planner == "dwa_local_planner"
+    rs = ctl.sets[DEFAULT_SET]
     sim = Simulator(COURSE, cfg, render=False)
     obs = sim.reset(0)
-    for k in range(3):
+    checked = []
+    for k in range(11):
         v, w = ctl.command(obs, k * sim.step_dt_s, sim.plan)
+        step = ctl.last_step
+        assert step is not None
+        if k in (0, 10):
+            ref = reference_plan(step.case("dwa_local_planner", rs.planner_params,
+                                           rs.inflation_radius, rs.cost_scaling_factor))
+            assert ref.ok, k
+            assert ctl.plan(step, DEFAULT_SET) == ref.cmd, k
+            assert (v, w) == (ref.cmd[0], ref.cmd[2]), k  # what was sent: vx and ω
+            checked.append((step.vel, step.window.lethal.any()))
         obs = sim.step(v, w).observation
-    assert ctl.last_step is not None
-    assert ctl.plan(ctl.last_step, DEFAULT_SET) == ctl.reference_plan(ctl.last_step, DEFAULT_SET)
+    assert checked[1][0][0] > 0 and checked[1][1]  # moving, obstacles in the costmap
     assert v > 0
 
 
