@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import subprocess
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from vagn.errors import VagnError
 from vagn.ingest import Demo, ingest
 from vagn.sim.simulate import FORMATS, SimulationResult, simulate
 
+DEBIAN_PYTHON = "/usr/bin/python3"  #: where Debian's python3-rosbag is importable
 SUFFIX = {"ros1": ".bag", "ros2-sqlite3": "", "ros2-mcap": "", "mcap": ".mcap",
           "mcap-ros1": ".mcap"}
 
@@ -126,10 +128,28 @@ def test_cli_simulate_with_plot_and_bad_input(tmp_path: Path, course_file: Path)
         assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_ros1_bag_reads_with_ros_own_rosbag(tmp_path: Path, course_file: Path) -> None:
-    probe = subprocess.run(["/usr/bin/python3", "-c", "import rosbag"], capture_output=True)
+def _rosbag_missing() -> str | None:
+    """Why Debian's Python cannot read bags with ROS's own rosbag, or None when it can."""
+    try:
+        probe = subprocess.run([DEBIAN_PYTHON, "-c", "import rosbag"], capture_output=True,
+                               text=True, timeout=60)
+    except FileNotFoundError:
+        return f"{DEBIAN_PYTHON} does not exist"
     if probe.returncode != 0:
-        pytest.skip("Debian's python3-rosbag is not installed")
+        return f"{DEBIAN_PYTHON} cannot import rosbag ({probe.stderr.strip()[-200:]})"
+    return None
+
+
+def test_ros1_bag_reads_with_ros_own_rosbag(tmp_path: Path, course_file: Path) -> None:
+    missing = _rosbag_missing()
+    if missing is not None:
+        # CI installs python3-rosbag (with the node tests' ROS1): there a failed import is a
+        # failure, not a reason to skip the check that ROS itself reads the simulator's bags
+        message = (f"Debian's python3-rosbag is not available: {missing}; as root, "
+                   "scripts/install-ros1.sh installs it")
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
     result = _simulate(tmp_path, course_file)
     script = (
         f"import rosbag, collections; b = rosbag.Bag({str(result.bag)!r}); c = collections.Counter();\n"
@@ -138,6 +158,6 @@ def test_ros1_bag_reads_with_ros_own_rosbag(tmp_path: Path, course_file: Path) -
         "    if topic == '/front/scan': n = len(msg.ranges)\n"
         "print(c['/front/scan'], c['/joy_teleop/cmd_vel'], c['/camera/image_raw'], n)"
     )
-    out = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, check=True)
+    out = subprocess.run([DEBIAN_PYTHON, "-c", script], capture_output=True, text=True, check=True)
     steps = result.demonstration.num_steps
     assert out.stdout.split() == [str(steps), str(steps), str(steps), "720"]
