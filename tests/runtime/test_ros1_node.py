@@ -44,6 +44,7 @@ REPO = Path(__file__).resolve().parents[2]
 ROS_PYTHON = Path(os.environ.get("VAGN_ROS1_PYTHON", REPO / ".venv" / "ros1" / "bin" / "python"))
 CONTEXTS = ["GO", "CO", "GH", "CN"]
 SPEED_MPS = 1.5  #: the latency is reported as the distance the robot travels at this speed
+MAX_SWITCH_MS = 1000.0  #: a switch's bound: 15× the 65 ms measured on a 2-core machine
 
 
 # ------------------------------------------------------------------------- without ROS
@@ -620,3 +621,9 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
     }
     (tmp_path / "latency.json").write_text(json.dumps(report, indent=2))
     print(f"\nROS1 node latency ({arrangement}):", json.dumps(report, indent=2))
+    # Generous bounds, far above what was measured (40–65 ms from arrival; 0.4–0.6 s from the
+    # first frame, most of it the hysteresis), so that only a regression of an order of
+    # magnitude fails, not a busy machine: a switch that takes a second is 1.5 m at 1.5 m/s.
+    assert report["arrival_to_held_ms_max"] < MAX_SWITCH_MS, report
+    hysteresis_ms = 1000 * bundle.settings.hysteresis_frames / bundle.settings.rate_hz
+    assert report["first_frame_to_held_ms_max"] < hysteresis_ms + MAX_SWITCH_MS, report
