@@ -43,6 +43,18 @@ ingest:
     range_min_m: 0.3
     range_max_m: 30.0
 
+segment:                           # vagn segment --auto: how the camera sees ground and bins
+  # The simulator's look and camera mount; for a robot's camera see the README (vagn segment).
+  ground_rows: [0.75, 1.0]         # the image band (fractions of the height, 0 the top) ...
+  ground_cols: [0.2, 0.8]          # ... and of the width whose ground gives the terrain
+  lookahead_m: 0.8                 # how far ahead of the robot centre that band sees the ground
+  ground_hue_deg: 120.0            # the hue that tells the terrains apart (120: grass green)
+  bin_hues_deg: [[8.0, 28.0], [200.0, 260.0]]   # the two kinds of bin: orange, blue (HSV °;
+                                   # [from, to], from > to wraps through 0: red [340, 20])
+  min_saturation: 128              # a bin pixel is at least this saturated ...
+  min_value: 60                    # ... and this bright (0-255): the sky is blue, but pale
+  view_half_angle_rad: 0.7853981633974483   # a bin this near straight ahead is in view (45°)
+
 local_costmap:                     # move_base's local costmap (rolling window)
   width_m: 6.0                     # half of it is how far ahead the planner takes the plan:
   height_m: 6.0                    # 10 m reaches round a U-turn's wall (see config.py)

@@ -227,8 +227,11 @@ def segment(
         typer.Option("--truth", help="with --auto: score against these segments (e.g. simulate's)"),
     ] = None,
     seed: Annotated[int, typer.Option("--seed")] = 0,
+    config: ConfigOpt = None,
 ) -> None:
     """Write DEMO/segments.yaml (and segments.png): the context of every step.
+
+    With --auto the config's segment: section says how the camera sees the ground and the bins.
 
     Example: vagn segment runs/demo/demo --manual runs/demo/segments.yaml
     """
@@ -236,8 +239,9 @@ def segment(
 
     if contexts is not None and not auto:
         raise VagnError("--contexts goes with --auto")
+    settings = Config.from_yaml(config).segment
     result = run_segment(demo, manual=manual, auto=auto, num_contexts=contexts, truth=truth,
-                         seed=seed)
+                         seed=seed, settings=settings)
     out_console.print(result.summary(), highlight=False)
 
 

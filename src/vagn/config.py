@@ -105,6 +105,65 @@ class IngestConfig:
 
 
 @dataclass(frozen=True)
+class SegmentConfig:
+    """`vagn segment --auto`: how the camera sees the ground and the bins. The defaults are the
+    simulator's look (green grass, grey cement, orange and blue bins) and camera mount
+    (`sim.camera`); on a robot they are set for its camera and its world (see the README)."""
+
+    #: the image band whose ground gives the terrain (fractions of the height, 0 the top row,
+    #: and of the width): low and central, below the horizon and clear of the walls at the sides
+    ground_rows: tuple[float, float] = (0.75, 1.0)
+    ground_cols: tuple[float, float] = (0.2, 0.8)
+    #: how far ahead of the robot centre that band sees the ground (the camera's mount height,
+    #: tilt and field of view fix it): the terrain features are moved this far along the path
+    lookahead_m: float = 0.8
+    #: the hue (HSV degrees) that tells the terrains apart: the band's chromaticity along it is
+    #: the terrain feature (120: green, the excess green of grass against grey cement)
+    ground_hue_deg: float = 120.0
+    #: the hue bands (HSV degrees, [from, to]; from > to wraps through 0, e.g. red [340, 20]) of
+    #: the two kinds of bin: orange (8-28) and blue (200-260)
+    bin_hues_deg: tuple[tuple[float, float], tuple[float, float]] = ((8.0, 28.0), (200.0, 260.0))
+    #: a pixel counts for a bin colour only this saturated and bright (0-255, as OpenCV's HSV):
+    #: bins are vivid, the sky is blue but pale
+    min_saturation: int = 128
+    min_value: int = 60
+    #: a bin within this bearing of straight ahead is in the camera's view (about half its
+    #: horizontal field of view: 45° for the simulator's 80°); its colour is remembered only
+    #: while it is in view
+    view_half_angle_rad: float = 0.7853981633974483
+
+    def validate(self, where: str) -> None:
+        for name in ("ground_rows", "ground_cols"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo < hi <= 1.0:
+                raise VagnError(f"{where}: segment.{name} must be [from, to] fractions with "
+                                f"0 ≤ from < to ≤ 1, got [{lo:g}, {hi:g}]")
+        if self.lookahead_m < 0:
+            raise VagnError(f"{where}: segment.lookahead_m must be ≥ 0, got {self.lookahead_m:g}")
+        if not 0.0 <= self.ground_hue_deg < 360.0:
+            raise VagnError(f"{where}: segment.ground_hue_deg must lie in [0, 360), "
+                            f"got {self.ground_hue_deg:g}")
+        for i, (lo, hi) in enumerate(self.bin_hues_deg):
+            if not (0.0 <= lo <= 360.0 and 0.0 <= hi <= 360.0) or lo == hi:
+                raise VagnError(f"{where}: segment.bin_hues_deg[{i}] must be two different "
+                                f"hues in [0, 360], got [{lo:g}, {hi:g}]")
+        first, second = (_hue_span(*band) for band in self.bin_hues_deg)
+        if any(a[0] <= b[1] and b[0] <= a[1] for a in first for b in second):
+            raise VagnError(f"{where}: segment.bin_hues_deg: the two bands overlap (a pixel "
+                            "would count for both kinds of bin)")
+        for name in ("min_saturation", "min_value"):
+            if not 0 <= getattr(self, name) <= 255:
+                raise VagnError(f"{where}: segment.{name} must lie in 0..255")
+        if not 0.0 < self.view_half_angle_rad <= 3.14159266:
+            raise VagnError(f"{where}: segment.view_half_angle_rad must lie in (0, π]")
+
+
+def _hue_span(lo: float, hi: float) -> list[tuple[float, float]]:
+    """A hue band as intervals of [0, 360] (two when it wraps through 0)."""
+    return [(lo, hi)] if lo < hi else [(lo, 360.0), (0.0, hi)]
+
+
+@dataclass(frozen=True)
 class LocalCostmapConfig:
     """move_base's local costmap window (ROS defaults: 10 m × 10 m at 0.05 m; vagn: 6 m)."""
 
@@ -421,6 +480,7 @@ class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     topics: TopicsConfig = field(default_factory=TopicsConfig)
     ingest: IngestConfig = field(default_factory=IngestConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
     local_costmap: LocalCostmapConfig = field(default_factory=LocalCostmapConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -448,6 +508,7 @@ class Config:
         config = dataclasses.replace(config, source=where)
         config.robot.validate(where)
         config.ingest.validate(where)
+        config.segment.validate(where)
         config.sim.validate(where)
         config.planner.validate(where, config.robot)
         config.tune.validate(where, config.planner.name)

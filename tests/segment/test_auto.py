@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from vagn.config import Config, SegmentConfig
 from vagn.errors import VagnError
 from vagn.segment import auto
 from vagn.segment.auto import AutoSegmentation, segment_automatically
@@ -33,6 +34,7 @@ TERRAIN: Terrain = ((0.0, 6.0, "grass"), (6.0, 18.0, "cement"), (18.0, 22.0, "gr
 BINS: Bins = ((2.5, 0.6, "orange"), (4.5, -0.6, "orange"),
         (9.0, 0.6, "blue"), (11.0, -0.6, "blue"), (13.0, 0.6, "blue"))
 ORANGE, BLUE = (235, 120, 25), (30, 80, 210)
+PAINT = {"orange": ORANGE, "blue": BLUE}  #: how the bins of each kind look
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ def _walls_only(pose: np.ndarray, n_beams: int) -> np.ndarray:
 
 def _images(
     pose: np.ndarray, rng: np.random.Generator, terrain: Terrain, bins: Bins, h: int = 24,
-    w: int = 32,
+    w: int = 32, paint: dict[str, tuple[int, int, int]] | None = None,
 ) -> np.ndarray:
     """Pale sky above, the ground 0.8 m ahead below (green textured or grey smooth), and the
     nearest bin ahead as a block whose size grows as it comes closer."""
@@ -104,13 +106,13 @@ def _images(
         col = int(w / 2 - math.atan2(dy, dx) * w / 1.4)
         rows = slice(h // 2 - half, min(h, h // 2 + 2 * half))
         cols = slice(max(0, col - half), max(0, col + half))
-        img[i, rows, cols] = ORANGE if colour == "orange" else BLUE
+        img[i, rows, cols] = (paint or PAINT)[colour]
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
 def make_demo(
     seed: int = 0, images: bool = True, n_beams: int = 360, terrain: Terrain = TERRAIN,
-    bins: Bins = BINS,
+    bins: Bins = BINS, paint: dict[str, tuple[int, int, int]] | None = None,
 ) -> FakeDemo:
     """Drive the corridor at each terrain's speed (with a little noise), weaving gently."""
     rng = np.random.default_rng(seed)
@@ -137,7 +139,7 @@ def make_demo(
         pose=pose,
         scan_ranges=scans,
         manifest=manifest,
-        images=_images(pose, rng, terrain, bins) if images else None,
+        images=_images(pose, rng, terrain, bins, paint=paint) if images else None,
     )
 
 
@@ -230,10 +232,11 @@ def test_the_colour_memory_holds_while_not_watching() -> None:
 
 
 def test_look_ahead_moves_values_by_distance_travelled() -> None:
-    travelled = np.arange(100) * 0.1  # 0.1 m per step: LOOKAHEAD_M is 8 steps
+    travelled = np.arange(100) * 0.1  # 0.1 m per step: the default 0.8 m is 8 steps
     values = (np.arange(100) >= 50).astype(float)
-    moved = auto._look_ahead(values, travelled)
-    assert np.flatnonzero(moved > 0.5)[0] == 50 + round(auto.LOOKAHEAD_M / 0.1)
+    for lookahead_m in (SegmentConfig().lookahead_m, 0.3, 0.0):
+        moved = auto._look_ahead(values, travelled, lookahead_m)
+        assert np.flatnonzero(moved > 0.5)[0] == 50 + round(lookahead_m / 0.1)
 
 
 # ---------------------------------------------------------------------- the whole method
@@ -302,6 +305,80 @@ def test_colour_tells_alike_bins_apart() -> None:
     # without images the two groups look the same
     blind = segment_automatically(dataclasses.replace(demo, images=None), num_contexts=3)
     assert match_to_truth(blind.labels, truth, names)[0] < 0.8
+
+
+# ---------------------------------------------------------------------- the camera's settings
+def test_image_statistics_follow_the_segment_settings() -> None:
+    rng = np.random.default_rng(0)
+    h, w = 20, 20
+    img = np.empty((1, h, w, 3), dtype=np.uint8)
+    img[0, :10] = (200, 220, 240)  # pale sky
+    img[0, 10:] = (150, 120, 70)  # sand-coloured ground (hue 38°)
+    img[0, 2:6, 2:6] = (220, 30, 40)  # a red bin (hue 357°)
+    img[0, 2:6, 12:16] = (150, 40, 200)  # a purple one (hue 281°)
+    img[0, 10:] += rng.integers(0, 3, (h - 10, w, 3), dtype=np.uint8)
+    default = SegmentConfig()
+    green, _, orange, blue = auto.image_statistics(img, default)
+    band = img[0, 15:, 4:16].astype(np.float64)
+    exg = (2 * band[..., 1] - band[..., 0] - band[..., 2]) / (band.sum(axis=-1) + 1)
+    assert green[0] == pytest.approx(np.median(exg), abs=1e-6)  # 120°: the excess green
+    assert orange[0] == blue[0] == 0.0  # neither orange nor blue
+    bins = dataclasses.replace(default, bin_hues_deg=((340.0, 20.0), (265.0, 300.0)),
+                               ground_hue_deg=38.0)
+    sand, _, red, purple = auto.image_statistics(img, bins)
+    assert red[0] == purple[0] == pytest.approx(16 / (h * w))  # the wrapping band sees red
+    # sand's chroma is 0.41 of its brightness along its own hue, 0.06 along green's
+    assert sand[0] > 0.35 and green[0] < 0.1
+    swapped = dataclasses.replace(bins, bin_hues_deg=bins.bin_hues_deg[::-1])
+    assert auto.image_statistics(img, swapped)[2:] == (purple, red)
+    # the band of the ground moved to the sky: the sky's chromaticity (bluish: below zero)
+    sky = dataclasses.replace(default, ground_rows=(0.0, 0.1))
+    assert auto.image_statistics(img, sky)[0][0] == pytest.approx(
+        (2 * 220 - 200 - 240) / (660 + 1), abs=1e-6)
+
+
+def test_the_segment_settings_tell_bins_of_other_colours_apart() -> None:
+    """Red and purple bins in two geometrically alike groups on the same grass: with the
+    default (orange, blue) bands they look alike, with their own hue bands they do not."""
+    terrain = ((0.0, 16.0, "grass"),)
+    bins = ((3.0, 0.6, "orange"), (5.0, -0.6, "orange"), (10.0, 0.6, "blue"),
+            (12.0, -0.6, "blue"))
+    demo = make_demo(seed=2, terrain=terrain, bins=bins,
+                     paint={"orange": (220, 30, 40), "blue": (150, 40, 200)})
+    x = demo.pose[:, 0]
+    truth = np.where((x >= 2.0) & (x < 6.0), 1, np.where((x >= 9.0) & (x < 13.0), 2, 0))
+    names = ("GO", "GR", "GP")
+    own = dataclasses.replace(SegmentConfig(), bin_hues_deg=((340.0, 20.0), (265.0, 300.0)))
+    found = segment_automatically(demo, num_contexts=3, settings=own)
+    assert match_to_truth(found.labels, truth, names)[0] >= 0.9
+    blind = segment_automatically(demo, num_contexts=3)
+    assert match_to_truth(blind.labels, truth, names)[0] < 0.8
+
+
+@pytest.mark.parametrize(
+    ("section", "message"),
+    [({"lookahead_m": -0.1}, "segment.lookahead_m"),
+     ({"ground_rows": [0.9, 0.5]}, "segment.ground_rows"),
+     ({"ground_cols": [0.0, 1.2]}, "segment.ground_cols"),
+     ({"ground_hue_deg": 360.0}, "segment.ground_hue_deg"),
+     ({"bin_hues_deg": [[8.0, 28.0], [20.0, 40.0]]}, "overlap"),
+     ({"bin_hues_deg": [[340.0, 20.0], [10.0, 30.0]]}, "overlap"),
+     ({"bin_hues_deg": [[8.0, 8.0], [200.0, 260.0]]}, r"segment.bin_hues_deg\[0\]"),
+     ({"bin_hues_deg": [[8.0, 28.0]]}, "2 entries"),
+     ({"min_saturation": 300}, "segment.min_saturation"),
+     ({"view_half_angle_rad": 0.0}, "segment.view_half_angle_rad"),
+     ({"lookahead": 0.8}, "unknown key 'segment.lookahead'")],
+)
+def test_the_segment_section_is_validated(section: dict[str, Any], message: str) -> None:
+    with pytest.raises(VagnError, match=message) as info:
+        Config.from_dict({"segment": section}, where="x.yaml")
+    assert "\n" not in str(info.value) and str(info.value).startswith("x.yaml")
+
+
+def test_the_defaults_are_the_simulator_s_camera_and_the_config_file_s() -> None:
+    assert Config.from_yaml().segment == SegmentConfig() == Config().segment
+    # a bin at the edge of the simulated camera's picture is still in view
+    assert SegmentConfig().view_half_angle_rad > Config().sim.camera.hfov_rad / 2
 
 
 @pytest.mark.parametrize("k", [1, 3, 6, 25])

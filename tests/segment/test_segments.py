@@ -1,6 +1,9 @@
 from __future__ import annotations
 
+import dataclasses
+import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ from tests.sim.courses import simulated_bag
 from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest import Demo, ingest
+from vagn.segment import auto
 from vagn.segment.core import match_to_truth, segment
 from vagn.segment.segments import Segmentation, from_labels
 
@@ -109,6 +113,24 @@ def test_manual_segmentation_of_a_simulated_demo(sim_demo: tuple[Path, Path]) ->
     assert written.contexts == ("GO", "CO", "GH", "CN")
 
 
+def test_automatic_segmentation_takes_the_config_s_segment_settings(
+        sim_demo: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    demo_dir, _ = sim_demo
+    seen = []
+    real = auto.segment_automatically
+
+    def spy(*args: Any, **kwargs: Any) -> auto.AutoSegmentation:
+        seen.append(kwargs.get("settings"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(auto, "segment_automatically", spy)
+    settings = dataclasses.replace(Config().segment, lookahead_m=0.5)
+    copy = tmp_path / "demo"  # the module's demo keeps its segments
+    shutil.copytree(demo_dir, copy)
+    segment(copy, auto=True, num_contexts=3, settings=settings)
+    assert seen == [settings]
+
+
 def test_cli_segment_bad_input(sim_demo: tuple[Path, Path], tmp_path: Path) -> None:
     demo_dir, truth = sim_demo
     bad = tmp_path / "bad.yaml"
@@ -117,10 +139,13 @@ def test_cli_segment_bad_input(sim_demo: tuple[Path, Path], tmp_path: Path) -> N
     bad.write_text(yaml.safe_dump(data))
     before = (demo_dir / "segments.yaml").read_bytes() if (demo_dir / "segments.yaml").exists() \
         else None
+    bad_config = tmp_path / "config.yaml"
+    bad_config.write_text("segment:\n  lookahead_m: -1.0\n")
     for args in (["--manual", str(bad)], ["--manual", str(tmp_path / "none.yaml")], [],
-                 ["--manual", str(truth), "--auto"]):
+                 ["--manual", str(truth), "--auto"], ["--auto", "--config", str(bad_config)]):
         r = run_vagn("segment", str(demo_dir), *args)
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "segment.lookahead_m" in r.stderr  # the last: the config's segment: section is read
     after = (demo_dir / "segments.yaml").read_bytes() if (demo_dir / "segments.yaml").exists() \
         else None
     assert before == after  # nothing already written is lost

@@ -10,9 +10,10 @@ A context is taken to be what the ground and the nearby bins make it (terrain ×
 of bin, if any). The method:
 
 1. Features per step, each one evidence for one *factor* of a context:
-   * terrain: the ground in the lower central image band (median excess-green chromaticity,
-     and median gradient over brightness for texture: grass is green and textured, cement grey
-     and smooth), plus the demonstrated speed (a human drives each terrain at its own pace);
+   * terrain: the ground in the lower central image band (median chromaticity along
+     `segment.ground_hue_deg`, by default excess green, and median gradient over brightness for
+     texture: grass is green and textured, cement grey and smooth), plus the demonstrated
+     speed (a human drives each terrain at its own pace);
    * bin proximity: from the scan, the nearest *compact* obstacle (a run of beams with a depth
      jump on both sides, at most `MAX_BIN_WIDTH_M` wide: bins, not walls). It gives the
      clearance the human keeps (its surface distance, clipped at `FAR_M`) and a soft
@@ -20,16 +21,17 @@ of bin, if any). The method:
      shorter than `GROUP_GAP_M` of travel are filled when the bins on both sides have the same
      colour: the bins of one group make one context, also between two of them;
    * bin colour (images only): orange against blue among strongly saturated pixels (the sky is
-     blue too, but pale), as a leaky memory over the last `COLOUR_MEMORY_M` travelled that only
-     updates while the nearest bin is in front of the robot. A bin just passed is out of view
+     blue too, but pale; the two hue bands are `segment.bin_hues_deg`), as a leaky memory over
+     the last `COLOUR_MEMORY_M` travelled that only updates while the nearest bin is in front
+     of the robot (within `segment.view_half_angle_rad`). A bin just passed is out of view
      but still near, and it keeps the colour it was last seen with, not the colour of the next
      group that has come into view. The memory is gated by the proximity indicator into "near
      orange" and "near blue";
    * turning: the demonstrated |turn rate| (slaloms around bins), at half weight.
    Without images: speed, clearance, the proximity indicator and turning.
-2. Alignment: the lower image band sees the ground `LOOKAHEAD_M` ahead of the robot centre. So
-   the ground features are moved along the travelled path (odometry) to the step at which the
-   robot is over that ground.
+2. Alignment: the lower image band (`segment.ground_rows`, `ground_cols`) sees the ground
+   `segment.lookahead_m` ahead of the robot centre. So the ground features are moved along the
+   travelled path (odometry) to the step at which the robot is over that ground.
 3. Standardization: each feature is centred on its median and scaled by its 5-95 % range
    (robust, and a two-valued feature gets unit distance between its values). The features of
    one factor share that factor's weight, so a factor does not count more for having more
@@ -44,6 +46,11 @@ of bin, if any). The method:
    which places boundaries more precisely than the change points alone. Unless K is given, it
    is the K in 2..10 whose labelling has the best silhouette over the steps. The silhouette is
    computed per step, so a context that occurs once, in one long segment, counts fully.
+
+What depends on the camera and on how the world looks (the image band and its look-ahead, the
+terrain hue, the bin hue bands, the vividness thresholds, the camera's view) is the config's
+`segment:` section (`vagn.config.SegmentConfig`), whose defaults are the simulator's; what
+depends on the robot's scale and its scan (bins, nearness, grouping) stays below.
 
 The result is deterministic for a given seed. The only demo attributes read (`DemoLike`) are
 `num_steps`, `stamp_ns`, `command`, `pose`, `scan_ranges`, `manifest["scan"]`
@@ -62,6 +69,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
+from vagn.config import SegmentConfig
 from vagn.errors import VagnError
 
 MIN_STEPS = 20  #: shorter demos cannot be segmented meaningfully
@@ -74,12 +82,8 @@ GROUP_GAP_M = 2.0  #: alike bins whose near zones are less than this apart (trav
 FAR_M = 2.0  #: bin clearances are clipped here: farther bins do not shape the behaviour
 MAX_BIN_WIDTH_M = 0.7  #: a compact obstacle is at most this wide (bins, poles; not walls)
 DEPTH_JUMP_M = 0.3  #: a range step this large between neighbouring beams is an object's edge
-FRONT_RAD = math.radians(45.0)  #: a bin within this bearing of straight ahead is in view
-LOOKAHEAD_M = 0.8  #: where the lower image band sees the ground, ahead of the robot centre
 COLOUR_MEMORY_M = 1.0  #: the e-folding distance (travelled) of the bin colour memory
 COLOUR_FLOOR = 0.003  #: a bin-coloured image fraction this small counts as "no colour seen"
-GROUND_ROWS = (0.75, 1.0)  #: the lower image band (fractions of the height) used for terrain
-GROUND_COLS = (0.2, 0.8)  #: its central columns (the sides often show walls)
 
 # -- weights: terrain, bin proximity (with colour), turning
 FACTOR_WEIGHTS = (1.0, 1.0, 0.5)
@@ -124,11 +128,13 @@ class AutoSegmentation:
 
 
 def segment_automatically(
-    demo: DemoLike, num_contexts: int | None = None, seed: int = 0
+    demo: DemoLike, num_contexts: int | None = None, seed: int = 0,
+    settings: SegmentConfig | None = None,
 ) -> AutoSegmentation:
     """Label every step of `demo` with one of `num_contexts` recurring contexts, or with as
     many (2..10) as fit best. `demo` is a `vagn.ingest.Demo`, or anything else with the
-    attributes of `DemoLike`."""
+    attributes of `DemoLike`; `settings` say how the camera sees the world (default: the
+    simulator's)."""
     n = int(demo.num_steps)
     if n < MIN_STEPS:
         raise VagnError(f"the demo has {n} steps: too few to segment automatically "
@@ -137,7 +143,7 @@ def segment_automatically(
         raise VagnError(f"the number of contexts must be between 1 and the demo's {n} steps, "
                         f"got {num_contexts}")
     step_s = _step_seconds(np.asarray(demo.stamp_ns))
-    feats, weights = step_features(demo)
+    feats, weights = step_features(demo, settings)
     y = prepare(feats, weights, step_s)
     bounds = change_points(y, PENALTY, max(2, round(MIN_SEGMENT_S / step_s)))
     candidates = ([num_contexts] if num_contexts is not None
@@ -172,9 +178,12 @@ def segment_automatically(
 
 
 # ---------------------------------------------------------------------- features
-def step_features(demo: DemoLike) -> tuple[np.ndarray, np.ndarray]:
+def step_features(
+    demo: DemoLike, settings: SegmentConfig | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The raw per-step features (N×D) and their weights (each factor's weight shared among its
     features, so that the squared weights of a factor sum to the factor's weight squared)."""
+    seg = settings if settings is not None else SegmentConfig()
     cmd = np.asarray(demo.command, dtype=np.float64)
     pose = np.asarray(demo.pose, dtype=np.float64)
     if not (np.isfinite(cmd).all() and np.isfinite(pose).all()):
@@ -186,9 +195,10 @@ def step_features(demo: DemoLike) -> tuple[np.ndarray, np.ndarray]:
     proximity = [np.minimum(surface, FAR_M)]
     images = demo.images
     if images is not None:
-        green, texture, orange, blue = image_statistics(images)
-        terrain += [_look_ahead(green, travelled), _look_ahead(texture, travelled)]
-        watching = ~(np.abs(bearing) > FRONT_RAD)  # no bin at all (NaN): watch too
+        green, texture, orange, blue = image_statistics(images, seg)
+        terrain += [_look_ahead(green, travelled, seg.lookahead_m),
+                    _look_ahead(texture, travelled, seg.lookahead_m)]
+        watching = ~(np.abs(bearing) > seg.view_half_angle_rad)  # no bin at all (NaN): watch
         colour = remembered_colour(orange, blue, travelled, watching)
         near = np.maximum(near, _bridge(centre < NEAR_M, travelled, colour))
         # one axis per kind of bin: near orange, near blue and open are equally far apart
@@ -283,34 +293,58 @@ def _nearest_compact(
     return surface.min(axis=1), centre[rows, nearest], bearing
 
 
-def image_statistics(images: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per frame: the ground's excess green and texture in the lower central band, and the
-    fractions of the image that are strongly saturated orange and blue."""
+def image_statistics(
+    images: np.ndarray, settings: SegmentConfig | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: the ground's chromaticity along the terrain hue (by default its excess
+    green) and texture in the ground band, and the fractions of the image that are vivid pixels
+    of the first and of the second bin hue band (by default orange and blue)."""
+    seg = settings if settings is not None else SegmentConfig()
     n, h, w = images.shape[:3]
-    r0 = min(int(GROUND_ROWS[0] * h), h - 2)
-    r1 = max(r0 + 2, int(GROUND_ROWS[1] * h))
-    c0 = min(int(GROUND_COLS[0] * w), w - 2)
-    c1 = max(c0 + 2, int(GROUND_COLS[1] * w))
+    r0 = min(int(seg.ground_rows[0] * h), h - 2)
+    r1 = max(r0 + 2, int(seg.ground_rows[1] * h))
+    c0 = min(int(seg.ground_cols[0] * w), w - 2)
+    c1 = max(c0 + 2, int(seg.ground_cols[1] * w))
+    weights = _hue_weights(seg.ground_hue_deg)
     green, texture, orange, blue = (np.empty(n) for _ in range(4))
     for lo in range(0, n, _CHUNK):
         hi = min(n, lo + _CHUNK)
         rgb = np.ascontiguousarray(images[lo:hi], dtype=np.uint8)
         hsv = cv2.cvtColor(rgb.reshape(-1, w, 3), cv2.COLOR_RGB2HSV).reshape(hi - lo, h, w, 3)
         hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-        # OpenCV's hue is degrees / 2: orange is 8-28°, blue 200-260°. The sky is blue, but pale.
-        vivid = (sat >= 128) & (val >= 60)
-        orange[lo:hi] = (vivid & (hue >= 4) & (hue <= 14)).mean(axis=(1, 2))
-        blue[lo:hi] = (vivid & (hue >= 100) & (hue <= 130)).mean(axis=(1, 2))
+        vivid = (sat >= seg.min_saturation) & (val >= seg.min_value)  # the sky is blue, but pale
+        orange[lo:hi] = (vivid & _in_hue_band(hue, *seg.bin_hues_deg[0])).mean(axis=(1, 2))
+        blue[lo:hi] = (vivid & _in_hue_band(hue, *seg.bin_hues_deg[1])).mean(axis=(1, 2))
         band = rgb[:, r0:r1, c0:c1].astype(np.float32)
         # Chromaticity and contrast do not change with the lighting's gain. Medians ignore a
         # bin or a wall that covers part of the band.
-        exg = (2.0 * band[..., 1] - band[..., 0] - band[..., 2]) / (band.sum(axis=-1) + 1.0)
+        exg = ((weights[1] * band[..., 1] + weights[0] * band[..., 0] + weights[2] * band[..., 2])
+               / (band.sum(axis=-1) + 1.0))
         green[lo:hi] = np.median(exg.reshape(hi - lo, -1), axis=1)
         grey = band.mean(axis=-1)
         grad = np.abs(np.diff(grey, axis=2))[:, :-1] + np.abs(np.diff(grey, axis=1))[:, :, :-1]
         level = np.median(grey.reshape(hi - lo, -1), axis=1) + 1.0
         texture[lo:hi] = np.median(grad.reshape(hi - lo, -1), axis=1) / level
     return green, texture, orange, blue
+
+
+def _hue_weights(hue_deg: float) -> np.ndarray:
+    """(R, G, B) weights whose sum over a pixel is twice its chroma along the hue `hue_deg`
+    (the opponent axes R − (G + B)/2 and (√3/2)(G − B)): at 120° exactly −1, 2, −1, the excess
+    green 2G − R − B (float32 rounds away the last bits of cos and sin)."""
+    a = math.radians(hue_deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.asarray([2.0 * c, -c + math.sqrt(3.0) * s, -c - math.sqrt(3.0) * s],
+                      dtype=np.float32)
+
+
+def _in_hue_band(hue: np.ndarray, from_deg: float, to_deg: float) -> np.ndarray:
+    """Whether OpenCV's 8-bit hues (degrees / 2) lie in [from_deg, to_deg] (wrapping through 0
+    when from_deg > to_deg)."""
+    lo, hi = math.ceil(from_deg / 2.0), math.floor(to_deg / 2.0)
+    if from_deg <= to_deg:
+        return np.asarray((hue >= lo) & (hue <= hi))
+    return np.asarray((hue >= lo) | (hue <= hi))
 
 
 def remembered_colour(
@@ -358,13 +392,13 @@ def _soft_below(x: np.ndarray, edge: float, width: float) -> np.ndarray:
     return np.asarray(1.0 / (1.0 + np.exp(np.clip((x - edge) / width, -50.0, 50.0))))
 
 
-def _look_ahead(values: np.ndarray, travelled: np.ndarray) -> np.ndarray:
-    """Values seen `LOOKAHEAD_M` ahead, moved to the step at which the robot is there: step t
-    gets the value of the (fractional) step LOOKAHEAD_M of travel earlier (the first frame's
+def _look_ahead(values: np.ndarray, travelled: np.ndarray, lookahead_m: float) -> np.ndarray:
+    """Values seen `lookahead_m` ahead, moved to the step at which the robot is there: step t
+    gets the value of the (fractional) step lookahead_m of travel earlier (the first frame's
     before that)."""
     idx = np.arange(len(values), dtype=np.float64)
     s = travelled + 1e-9 * idx  # strictly increasing, also while the robot stands
-    return np.interp(np.interp(s - LOOKAHEAD_M, s, idx), idx, values)
+    return np.interp(np.interp(s - lookahead_m, s, idx), idx, values)
 
 
 # ---------------------------------------------------------------------- preparation

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vagn.config import SegmentConfig
 from vagn.errors import VagnError
 from vagn.ingest import Demo
 from vagn.segment.plot import plot_segmentation
@@ -43,10 +44,12 @@ def segment(
     num_contexts: int | None = None,
     truth: Path | None = None,
     seed: int = 0,
+    settings: SegmentConfig | None = None,
 ) -> SegmentResult:
-    """Segment a demo by hand (`manual`: a segments file) or automatically (`auto`), and write
-    `segments.yaml` and `segments.png` into the demo directory. With `truth` (a segments file,
-    e.g. the simulator's), an automatic segmentation is scored against it."""
+    """Segment a demo by hand (`manual`: a segments file) or automatically (`auto`, with the
+    config's `segment:` `settings`; default: the simulator's camera), and write `segments.yaml`
+    and `segments.png` into the demo directory. With `truth` (a segments file, e.g. the
+    simulator's), an automatic segmentation is scored against it."""
     if (manual is None) == (not auto):
         raise VagnError("give either --manual FILE or --auto")
     demo = Demo.load(demo_dir)
@@ -66,7 +69,8 @@ def segment(
     else:
         from vagn.segment.auto import segment_automatically
 
-        found = segment_automatically(demo, num_contexts=num_contexts, seed=seed)
+        found = segment_automatically(demo, num_contexts=num_contexts, seed=seed,
+                                      settings=settings)
         labels, names = found.labels, list(found.contexts)
         agreement = None
         if truth_labels is not None and truth_seg is not None:
