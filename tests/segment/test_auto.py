@@ -271,15 +271,17 @@ def test_other_seeds_agree_on_a_clear_demo(synthetic: FakeDemo) -> None:
         assert match_to_truth(other, base, tuple(str(i) for i in range(base.max() + 1)))[0] > 0.99
 
 
-def test_without_images() -> None:
-    demo = make_demo(seed=1, images=False)
+@pytest.mark.parametrize("seed", [1, 4])
+def test_without_images(seed: int) -> None:
+    demo = make_demo(seed=seed, images=False)
     result = segment_automatically(demo)
     _check_contract(result, demo.num_steps)
-    assert 2 <= len(result.contexts) <= 10
-    # the orange bins stand on grass and the blue ones on cement here, so terrain and bin
-    # proximity alone tell the four contexts apart
+    # the orange bins stand on grass and the blue ones on cement here, so terrain (speed) and
+    # bin proximity (scan) alone tell the four contexts apart; what is left is where each of
+    # the seven boundaries falls (measured on seeds 0-5: 97.6-98.0%)
+    assert len(result.contexts) == 4
     truth, names = truth_of(demo)
-    assert match_to_truth(result.labels, truth, names)[0] >= 0.8
+    assert match_to_truth(result.labels, truth, names)[0] >= 0.95
 
 
 def test_a_demo_without_bins() -> None:
@@ -455,7 +457,21 @@ def test_the_default_simulated_demo(simulated: tuple[Any, np.ndarray, tuple[str,
 def test_the_default_simulated_demo_without_images(
     simulated: tuple[Any, np.ndarray, tuple[str, ...]],
 ) -> None:
-    demo, _, _ = simulated
+    """Without images the bins' colour is unknown, and the hostile and the nonhostile bins of
+    one terrain look alike to the scan and to the behaviour (the demonstrator's clearances differ
+    by 0.3 m, and only while it passes a bin): what can be found is terrain (from the speed) ×
+    near a bin or not (from the scan), four contexts. Against the truth with each terrain's two
+    bin contexts merged, the agreement measured on the simulator's seeds 0-3 is 90.5-91.3% (with
+    the six true contexts 62-63%, of at most 72% when the merged pairs are perfect)."""
+    demo, truth, names = simulated
     result = segment_automatically(dataclasses.replace(demo, images=None))
     _check_contract(result, demo.num_steps)
-    assert 2 <= len(result.contexts) <= 10
+    assert len(result.contexts) == 4
+    merged = tuple(sorted({_merge_bins(name) for name in names}))
+    merged_truth = np.asarray([merged.index(_merge_bins(name)) for name in names])[truth]
+    assert match_to_truth(result.labels, merged_truth, merged)[0] >= 0.85
+
+
+def _merge_bins(context: str) -> str:
+    """GH, GN → "G near bins"; CH, CN → "C near bins"; GO and CO stay."""
+    return context if context.endswith("O") else f"{context[0]} near bins"
