@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +19,8 @@ from vagn.context.core import TrainResult
 from vagn.errors import VagnError
 from vagn.runtime.model_file import EXTRA_FILE, ContextModel, torchscript_notices_silenced
 
+LOOK_M = 0.8  #: frames are labelled with the context this far ahead (what the camera shows)
+
 
 def small_config() -> Config:
     return Config().with_overrides(context={"input_size": (32, 40), "scan_beams": 90,
@@ -29,6 +32,64 @@ def trained(small_demo: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[
     root = tmp_path_factory.mktemp("context")
     return {m: train(small_demo, root / f"model_{m}.pt", small_config(), m, seed=0)
             for m in ("v", "vg")}
+
+
+def _three_context_demo(root: Path, seed: int) -> Path:
+    """The three-context course (grass among orange bins, open grass, open cement) simulated
+    with small images and few beams and ingested, each frame labelled with the context of what
+    the camera shows: the course's context 0.8 m ahead of the robot.
+
+    The simulator's ground truth is the context under the robot, but a forward camera does not
+    see that: its lowest rows show the ground 0.67 m ahead (`sim.camera`), and a bin leaves its
+    80° view about 0.9 m before the robot is beside it. So the last frames before a change of
+    terrain show only the new terrain, and the last frames among the bins no bin; a held-out
+    block there would test what the images cannot show, not what the model learnt."""
+    from tests.sim.courses import three_context_course_dict
+    from vagn.ingest import Demo, ingest
+    from vagn.segment.segments import from_labels
+    from vagn.sim.course import Course
+    from vagn.sim.simulate import simulate
+
+    config = Config().with_overrides(
+        sim={"lidar": {"num_beams": 90, "angle_increment_rad": 6.283185307 / 90},
+             "camera": {"image_size": (24, 32)}},
+        ingest={"image_size": (24, 32)})
+    course = Course.from_dict(three_context_course_dict())
+    sim = simulate(root / "three.bag", course=course, config=config, seed=seed,
+                   segments=root / "three.segments.yaml")
+    demo_dir = ingest([sim.bag], root / "demo", config).out
+    demo = Demo.load(demo_dir)
+    odom = np.asarray(demo.pose)  # the odometry frame starts at the course's start
+    x0, y0, yaw0 = course.start
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    yaw = yaw0 + odom[:, 2]
+    x = x0 + c * odom[:, 0] - s * odom[:, 1] + LOOK_M * np.cos(yaw)
+    y = y0 + s * odom[:, 0] + c * odom[:, 1] + LOOK_M * np.sin(yaw)
+    # near the goal that point lies past the end wall (off the course): the wall's foot
+    lo_x, lo_y, hi_x, hi_y = course.bounds
+    ahead = np.column_stack([np.clip(x, lo_x, hi_x - 1e-6), np.clip(y, lo_y, hi_y - 1e-6)])
+    labels = course.context_at(ahead)
+    from_labels(course.context_names, np.asarray(demo.stamp_ns), labels, 0.05,
+                source="the context 0.8 m ahead").write(demo_dir / "segments.yaml")
+    return demo_dir
+
+
+def test_a_small_model_learns_three_contexts_from_the_images(tmp_path: Path) -> None:
+    """A V model on 24×32 images, twelve epochs, learns a course of three contexts (about 310
+    frames): at least 80% of the held-out frames right, where chance is 33%, and every context
+    at least half recalled. Measured with the simulation's and the training's seeds 0-11: 100%
+    on nine, 93-95% on the others (seeds 3 and 7: the two at the start plateau at 67% for up to
+    seven epochs, so fewer epochs fail); a few seconds on one idle core, 30 s on a busy one."""
+    demo = _three_context_demo(tmp_path, seed=0)
+    config = Config().with_overrides(context={"input_size": (24, 32), "scan_beams": 90,
+                                              "epochs": 12, "batch_size": 8, "guard_steps": 2,
+                                              "refit": False})
+    result = train(demo, tmp_path / "model.pt", config, "v", seed=0)
+    assert result.contexts == ("GH", "GO", "CO")
+    assert result.confusion.sum() >= 60  # a fifth of every segment is held out
+    assert result.val_accuracy >= 0.8, result.confusion
+    recall = np.diag(result.confusion) / result.confusion.sum(axis=1)
+    assert recall.min() >= 0.5, result.confusion
 
 
 def _inputs(n: int = 5) -> tuple[np.ndarray, np.ndarray]:

@@ -44,6 +44,38 @@ def straight_course_dict(length_m: float = 8.0, bins: bool = True) -> dict[str, 
     }
 
 
+def three_context_course_dict(length_m: float = 12.0) -> dict[str, Any]:
+    """A straight 3 m wide corridor of three contexts: grass among orange (hostile) bins (GH),
+    open grass (GO), open cement (CO, the last third). The bins stand in a row along both walls,
+    1 m apart from 0.7 m ahead of the start, so that the demonstrator drives straight down the
+    middle and, from the start on, one is in the camera's view; GH ends at the last bin."""
+    n_bins = 4
+    bins = [{"x": 1.5 + i, "y": 0.6 if i % 2 else 2.4, "radius_m": 0.2, "class": "hostile"}
+            for i in range(n_bins)]
+    gh_end = bins[-1]["x"]
+    cement = 2 * length_m / 3
+    return {
+        "format_version": 1,
+        "name": "three_contexts",
+        "bounds": [0.0, 0.0, length_m, 3.0],
+        "walls": [[[0.0, 0.0], [length_m, 0.0], [length_m, 3.0], [0.0, 3.0], [0.0, 0.0]]],
+        "terrain": {
+            "default": "grass",
+            "regions": [{"terrain": "cement", "polygon": [
+                [cement, 0.0], [length_m, 0.0], [length_m, 3.0], [cement, 3.0]]}],
+        },
+        "obstacles": bins,
+        "contexts": {
+            "names": ["GH", "GO", "CO"],
+            "open": {"grass": "GO", "cement": "CO"},
+            "regions": [{"context": "GH", "polygon": [[0, 0], [gh_end, 0], [gh_end, 3],
+                                                      [0, 3]]}],
+        },
+        "start": [0.8, 1.5, 0.0],
+        "goal": [length_m - 0.6, 1.5],
+    }
+
+
 def straight_course(**kw: Any) -> Course:
     return Course.from_dict(straight_course_dict(**kw))
 
