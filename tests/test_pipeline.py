@@ -11,14 +11,16 @@ import yaml
 
 from tests.conftest import run_vagn
 from tests.sim.courses import straight_course_dict
+from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.pipeline import PipelineConfig, run_pipeline
+from vagn.tune.library import Library
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _setup(tmp: Path) -> Path:
+def _setup(tmp: Path, seed: int = 0) -> Path:
     course = tmp / "straight.yaml"
     course.write_text(yaml.safe_dump(straight_course_dict(length_m=10.0)))
     config = yaml.safe_load((ROOT / "configs" / "jackal.yaml").read_text())
@@ -26,9 +28,12 @@ def _setup(tmp: Path) -> Path:
     config["context"].update({"guard_steps": 2, "patience": 3})
     (tmp / "config.yaml").write_text(yaml.safe_dump(config))
     pipeline = tmp / "pipeline.yaml"
+    # 48 evaluations per context: with 24, CMA-ES's first draws can leave a context with a set
+    # that replays a little better than the default and crawls in the closed loop (seed 2: CN's
+    # max_vel_x 0.23 m/s, and both VAGN-oracle trials ran out of time there)
     pipeline.write_text(yaml.safe_dump({
-        "out": "run", "config": "config.yaml", "course": "straight.yaml", "seed": 0,
-        "workers": 2, "budget": 24, "epochs": 3, "trials": 2,
+        "out": "run", "config": "config.yaml", "course": "straight.yaml", "seed": seed,
+        "workers": 2, "budget": 48, "epochs": 3, "trials": 2,
         "generalisation": {"course": "straight.yaml", "trials": 1},
     }))
     return pipeline
@@ -45,18 +50,46 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
         assert (report / name).is_file(), name
     doc = json.loads((report / "metrics.json").read_text())
     assert doc["course"] == "straight" and doc["trials"] == 2
-    assert set(doc["methods"]) == {"DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG",
-                                   "single-theta", "VAGN-oracle"}
-    for name, m in doc["methods"].items():
+    methods = doc["methods"]
+    assert set(methods) == {"DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG",
+                            "single-theta", "VAGN-oracle"}
+    for name, m in methods.items():
         assert 0.0 <= m["success_rate"] <= 1.0, name
         if m["n_success"]:
-            assert 0.0 <= m["hausdorff_m"] < 10.0, name
+            # two paths from the same start to the same goal inside the 3 m wide corridor
+            assert 0.0 <= m["hausdorff_m"] < 3.0, name
             where = m["hausdorff_where"]  # the contexts that set it, one count per success
             assert set(where) <= {"GO", "CO", "GH", "CN"} and sum(where.values()) == m["n_success"]
-            assert all(v is None or -0.5 < v < 3.0 for v in m["min_dist_m"].values()), name
+            # a success touches no bin; each bin stands 0.15 m off the middle of the corridor,
+            # so no footprint passes it farther than 1.3 m from its surface
+            assert all(v is None or 0.0 < v < 1.3 for v in m["min_dist_m"].values()), name
             assert all(v is None or 0.0 <= v < 2.5 for v in m["vel_diff_mps"].values()), name
-    assert doc["methods"]["DWA"]["success_rate"] == 1.0  # an easy straight course
     assert all(v is None or math.isfinite(v) for v in doc["demonstration"]["min_dist_m"].values())
+
+    # What the straight course must show (tests/sim/courses.py: grass, then cement; a hostile
+    # bin on the grass, GH, and a nonhostile one on the cement, CN).
+    demonstrator = Config.from_yaml(tmp_path / "config.yaml").sim.demonstrator
+    # The demonstrator passes each bin at its class's clearance (footprint to bin surface).
+    shown = doc["demonstration"]["min_dist_m"]
+    assert shown["GH"] == pytest.approx(demonstrator.clearance_m["hostile"], abs=0.05)
+    assert shown["CN"] == pytest.approx(demonstrator.clearance_m["nonhostile"], abs=0.05)
+    # move_base with the default set gets through this easy course, and so does every VAGN row.
+    for name in ("DWA", "VAGN-V", "VAGN-VG", "VAGN-oracle"):
+        assert methods[name]["success_rate"] == 1.0, name
+    # The demonstrator drives open grass at 0.6 m/s and open cement at 1.4 m/s, above the
+    # default set's max_vel_x (0.5); on open ground the planner drives at max_vel_x, so tuning
+    # raises it there, more on the cement.
+    library = Library.load(result.out / "library.yaml")
+    default_v = library.default["max_vel_x"]
+    tuned_v = {c: library.contexts[c].parameters["max_vel_x"] for c in ("GO", "CO")}
+    assert default_v < tuned_v["GO"] < tuned_v["CO"], (default_v, tuned_v)
+    # VAGN-oracle switches to those sets on the open ground, so it drives nearer the
+    # demonstrated speed there than DWA (with the default set throughout); on the cement by
+    # far (there DWA is 0.8 m/s slower than the demonstration), on the grass by less (0.1).
+    oracle, dwa = methods["VAGN-oracle"]["vel_diff_mps"], methods["DWA"]["vel_diff_mps"]
+    assert oracle["CO"] < dwa["CO"] - 0.1, (oracle, dwa)
+    assert oracle["GO"] < dwa["GO"], (oracle, dwa)
+
     assert "Table I" in (report / "tables.md").read_text()
     assert (report / "generalisation-straight" / "metrics.json").is_file()
     assert run_vagn("bundle-check", result.bundle).returncode == 0
