@@ -44,6 +44,8 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     result = run_pipeline(pipeline, log=lambda _: None)
     assert result.ran == ["simulate", "ingest", "segment", "tune", "train", "export",
                           "evaluate"]
+    assert list(result.wall_s) == result.ran  # each stage's wall time, logged at the end
+    assert all(v is not None and v > 0 for v in result.wall_s.values())
     report = result.report
     for name in ("metrics.json", "metrics.csv", "tables.md", "trajectories.png",
                  "closeups.png", "speed.png"):
@@ -94,8 +96,12 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     assert (report / "generalisation-straight" / "metrics.json").is_file()
     assert run_vagn("bundle-check", result.bundle).returncode == 0
     # nothing changed: every stage is skipped
-    again = run_pipeline(pipeline, log=lambda _: None)
+    lines: list[str] = []
+    again = run_pipeline(pipeline, log=lines.append)
     assert again.ran == [] and len(again.skipped) == 7
+    # a skipped stage reports the wall time of the run that made its outputs
+    assert again.wall_s == pytest.approx(result.wall_s, abs=1e-3)
+    assert lines[-9] == "stage wall times:" and "(skipped: up to date" in lines[-2]
 
 
 def test_a_stage_runs_again_when_its_key_or_vagns_code_changes(
