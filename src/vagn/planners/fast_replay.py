@@ -124,7 +124,7 @@ from vagn.planners.goal_functions import (
     shortest_angular_distance,
     transform_global_plan,
 )
-from vagn.planners.replay import ReplayStep
+from vagn.planners.step import ReplayStep
 from vagn.planners.trajectory_planner import TpParams, TrajectoryPlannerModel
 
 # cache=True: compiled once into __pycache__ (a cold cache compiles on first use, ~10 s);

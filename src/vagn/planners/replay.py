@@ -11,79 +11,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vagn.config import Config
 from vagn.errors import VagnError
-from vagn.planners.case import PlanCase
-from vagn.planners.costmap import footprint_radii, inflation_cost, padded_footprint
-from vagn.planners.local_costmap import ObstacleWindow, RollingObstacleLayer
+from vagn.planners.costmap import footprint_radii, padded_footprint
+from vagn.planners.local_costmap import RollingObstacleLayer
 from vagn.planners.result import PlanResult
+from vagn.planners.step import ReplayStep
 
 if TYPE_CHECKING:  # a demo's arrays only: planners/ does not import ingest/ at run time
     from vagn.ingest.dataset import Demo
-
-
-@dataclass
-class ReplayStep:
-    """One demonstration step, ready to be planned on."""
-
-    window: ObstacleWindow
-    pose: tuple[float, float, float]
-    vel: tuple[float, float, float]
-    plan: np.ndarray  #: M×3 in the odometry frame, as move_base handed it to the planner
-    command: tuple[float, float]  #: the demonstrated (v, ω)
-    footprint: np.ndarray  #: padded polygon
-    inscribed_radius: float
-    circumscribed_radius: float
-    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
-
-    def costs(self, inflation_radius: float, cost_scaling_factor: float) -> np.ndarray:
-        """The inflated master grid for this inflation radius (cached per ceil(radius/res))."""
-        res = self.window.grid.resolution
-        cells = math.ceil(inflation_radius / res)
-        key = ("costs", cells, cost_scaling_factor)
-        if key not in self._cache:
-            d = self.window.distance_cells
-            reach = d <= cells
-            out = np.zeros(d.shape, dtype=np.uint8)
-            # most of a window is far from any obstacle: cost only the cells within reach
-            out[reach] = inflation_cost(d[reach], res, self.inscribed_radius, cost_scaling_factor)
-            self._cache[key] = out
-        return self._cache[key]
-
-    def grids_key(self, inflation_radius: float) -> tuple[str, float]:
-        """The cache key of the path and goal grids: they depend on the costs only through the
-        cells that block the search (cost ≥ 253: lethal, or inscribed within the inflation
-        radius), and those stop changing once the radius passes the inscribed radius."""
-        res = self.window.grid.resolution
-        cells = math.ceil(inflation_radius / res)
-        return ("grids", min(float(cells), self.inscribed_radius / res))
-
-    def case(
-        self,
-        planner: str,
-        params: dict[str, Any],
-        inflation_radius: float,
-        cost_scaling_factor: float,
-    ) -> PlanCase:
-        return PlanCase(
-            planner=planner,
-            grid=self.window.grid,
-            costs=self.costs(inflation_radius, cost_scaling_factor),
-            footprint=self.footprint,
-            inscribed_radius=self.inscribed_radius,
-            circumscribed_radius=self.circumscribed_radius,
-            pose=self.pose,
-            vel=self.vel,
-            plan=self.plan,
-            params=params,
-            inflation_radius=inflation_radius,
-            cost_scaling_factor=cost_scaling_factor,
-        )
 
 
 def build_steps(demo: Demo, config: Config, *, single_scan: bool = False) -> list[ReplayStep]:
