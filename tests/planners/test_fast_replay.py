@@ -30,7 +30,12 @@ from vagn.planners.costmap import (
     padded_footprint,
     radius_footprint,
 )
-from vagn.planners.fast_replay import replay_counts, replay_fast, replay_population_fast
+from vagn.planners.fast_replay import (
+    replay_counts,
+    replay_fast,
+    replay_population_fast,
+    replay_work,
+)
 from vagn.planners.local_costmap import ObstacleWindow
 from vagn.planners.replay import ReplayStep, replay_model
 from vagn.planners.trajectory_planner import TrajectoryPlannerModel
@@ -251,6 +256,27 @@ def test_edge_kinds_are_exercised() -> None:
     assert all((cmds[0, k] == 0).all() for k, kind in enumerate(kinds) if kind == "no_plan")
     assert (counts[0, :, 0] > 0).sum() >= 30
     assert (cmds[0, :, 0] > 0).sum() >= 10
+
+
+def test_work_counts_are_the_pruned_replays() -> None:
+    """`replay_work` (the benchmark's work done): the pruned replay's commands, and no more
+    trajectories or points evaluated in full than ROS's full loop evaluates, step by step — but
+    some on every step with a plan and a failing or winning sample, and fewer in all."""
+    rng = np.random.default_rng(5)
+    steps = synthetic_steps(5, 40, size=80)
+    sets = [box_params(rng) for _ in range(4)]
+    params, radii = [p for p, _ in sets], [r for _, r in sets]
+    cmds, work = replay_work(steps, params, radii, CSF)
+    full_cmds, counts = replay_counts(steps, params, radii, CSF)
+    _assert_same(cmds, replay_population_fast(steps, params, radii, CSF), "pruned commands")
+    _assert_same(cmds, full_cmds, "full commands")
+    assert work.shape == (4, 40, 4) and counts.shape == (4, 40, 2)
+    assert (work[..., :2] <= counts).all()
+    assert work[..., 0].sum() < counts[..., 0].sum() and work[..., 1].sum() < counts[..., 1].sum()
+    planned = counts[..., 0] > 0
+    assert (work[..., 1][planned] > 0).all()  # point 0 at least, or the goal's rollout
+    assert (work[..., 2] > 0).sum() >= 0.5 * planned.sum()  # the first pass ran
+    assert ((work[..., 2] == 0) <= (work[..., 3] == 0)).all()  # no cells without a rollout
 
 
 def test_unhandled_features_raise() -> None:

@@ -335,13 +335,14 @@ def _fast_first_pass(
     r_pd: np.ndarray,
     r_gd: np.ndarray,
     r_occ: np.ndarray,
-) -> None:
+) -> tuple[int, int]:
     """Shortcut 4: phase F's first pass in cell units, cos/sin by rotation, the arc after the
     speed ramps in closed form, every cell taken only when certain (the coordinates farther
     than the proven margin from a cell border, and at least `cert_min`). Fills r_code (0, −1,
     −2), r_pd, r_gd (the last point's) and r_occ (a lower bound of occ) for the first nf
     samples, or sets r_code to _UNSURE for those it leaves to the exact first pass (sideways
-    odometry, a rollout that may come near the map's border, a centre cell not certain)."""
+    odometry, a rollout that may come near the map's border, a centre cell not certain).
+    Returns the work done (for `replay_work`): the rollouts begun and the cells checked."""
     ox, oy, res = sf[_OX], sf[_OY], sf[_RES]
     xlo, xhi, ylo, yhi = sf[_XLO], sf[_XHI], sf[_YLO], sf[_YHI]
     impossible = size_x * size_y
@@ -382,6 +383,8 @@ def _fast_first_pass(
     c0 = math.cos(th)
     s0 = math.sin(th)
     cell0 = int(v0) * size_x + int(u0)
+    work_rollouts = 0
+    work_cells = 0
     for q in range(nf):
         r_code[q] = _UNSURE
         if vy0 != 0.0:
@@ -392,6 +395,7 @@ def _fast_first_pass(
         span = max(abs(vx0), abs(sx)) * sim_time * (1.0 + 1e-6) + 1e-6
         if not (xlo <= x - span and x + span <= xhi and ylo <= y - span and y + span <= yhi):
             continue
+        work_rollouts += 1
         dt = sim_time / n
         dtr = dt / res
         u = u0
@@ -466,6 +470,7 @@ def _fast_first_pass(
                 sd = math.sin(d)
             c, s = c * cd - s * sd, s * cd + c * sd
             k += 1
+            work_cells += 1
             mx = int(u)
             my = int(v)
             fu = u - mx
@@ -481,6 +486,7 @@ def _fast_first_pass(
             if cc > occ:
                 occ = cc
         if code == 0 and closed:
+            work_cells += 1
             mx = int(u)
             my = int(v)
             fu = u - mx
@@ -520,6 +526,7 @@ def _fast_first_pass(
         r_pd[q] = pgf[2 * cell]
         r_gd[q] = pgf[2 * cell + 1]
         r_occ[q] = occ
+    return work_rollouts, work_cells
 
 
 @_jit
@@ -740,9 +747,8 @@ def _at_goal(
         acc_th, True, 0.0, pf[_OCC], -1.0, 0, 0, sf, size_x, size_y, far, edge, fp, dist, costs,
         pg, vbuf,
     )  # fmt: skip
-    if full:
-        stats[0] = 1
-        stats[1] = pts
+    stats[0] = 1  # the same full evaluation with and without `full`
+    stats[1] = pts
     if code != 0:
         return
     out[0] = c0
@@ -765,7 +771,7 @@ def _plan_one(
     stats: np.ndarray,
 ) -> None:
     """TrajectoryPlannerModel.plan for one step and one parameter set: the command into `out`,
-    and (with `full`) the trajectories and points evaluated into `stats`."""
+    and the work done into `stats` (see `_plan_core`)."""
     info = np.empty(2)
     _plan_core(sf, si, pf, pi, fp, dist, costs, pg, full, out, stats, False, False, False, info)
 
@@ -799,12 +805,21 @@ def _plan_core(
     """`_plan_one` with TrajectoryPlanner's persistent state as inputs (spec §7): `escaping`
     skips phase F; `bar_negative` (ROS's stuck_left) and `bar_positive` (stuck_right) forbid
     phase R's samples of that sign. Which phase chose the command goes to info[0] (PHASE_*),
-    its cost to info[1]. With all three False this is `_plan_one` exactly."""
+    its cost to info[1]. With all three False this is `_plan_one` exactly.
+
+    `stats` (2 or 4 entries) gets the work done: with `full`, the trajectories and the points
+    evaluated (every sample, as ROS's loop does); without, the trajectories evaluated in full
+    (footprint walks, to the first failing point or until they cannot win) and their points,
+    point 0's one check included, and, where it has 4 entries, the first pass's rollouts and
+    the cells they checked (shortcuts 3 and 4; zero with `full`)."""
     out[0] = 0.0
     out[1] = 0.0
     out[2] = 0.0
     stats[0] = 0
     stats[1] = 0
+    if stats.shape[0] >= 4:
+        stats[2] = 0
+        stats[3] = 0
     info[0] = PHASE_NONE
     info[1] = -1.0
     if si[_HAS_PLAN] == 0:
@@ -877,6 +892,8 @@ def _plan_core(
 
     n_traj = 0
     n_pts = 0
+    pass_rollouts = 0
+    pass_cells = 0
     best_cost = -1.0
     best_vx = 0.0
     best_vth = 0.0
@@ -941,6 +958,7 @@ def _plan_core(
             x, y, th, vx0, vy0, vth0, 0.0, 0.0, 0.0, 1, sim_time, acc_x, acc_y, acc_th,
             True, 0.0, occs, -1.0, 0, 0, sf, size_x, size_y, far, edge, fp, dist, costs, pg, vbuf,
         )  # fmt: skip
+        n_pts += 1  # point 0's footprint check
         if code0 != 0:
             nvx = 0
             nf = 0
@@ -988,7 +1006,7 @@ def _plan_core(
         pgf = pg.reshape(-1)
         costsf = costs.reshape(-1)
         nv = fp.shape[0]
-        _fast_first_pass(
+        pass_rollouts, pass_cells = _fast_first_pass(
             nf, q_sx, q_sth, q_n, x, y, th, vx0, vy0, vth0, occ0, sim_time, acc_x, acc_th, sf,
             size_x, size_y, far, fp, dist, costs, pg, pf[_CERT], r_code, r_pd, r_gd, r_occ,
         )  # fmt: skip
@@ -1001,6 +1019,7 @@ def _plan_core(
             dt = sim_time / n
             if q < nf and r_code[q] != _UNSURE:
                 continue
+            pass_rollouts += 1
             if n != group_n or sth != group_sth:
                 # the headings depend on (sth, n) only: shared by the samples of a group,
                 # and so are their cos/sin (computed when first needed; NaN until then)
@@ -1027,6 +1046,7 @@ def _plan_core(
             span = (max(abs(vx0), abs(sx)) + abs(vy0)) * sim_time * (1.0 + 1e-6) + 1e-6
             if xlo <= x - span and x + span <= xhi and ylo <= y - span and y + span <= yhi:
                 for k in range(n):
+                    pass_cells += 1
                     mx = int((px - ox) / res)
                     my = int((py - oy) / res)
                     cell = my * size_x + mx
@@ -1058,6 +1078,7 @@ def _plan_core(
                             py = py + (vx * sn) * dt
                 n = 0  # done
             for k in range(n):
+                pass_cells += 1
                 if px < ox or py < oy:
                     code = -1
                     break
@@ -1162,6 +1183,8 @@ def _plan_core(
                 False, base[ci], occs, best_cost, 1, occ0, sf, size_x, size_y, far, edge, fp,
                 dist, costs, pg, vbuf,
             )  # fmt: skip
+            n_traj += 1
+            n_pts += pts - 1  # point 0 was checked once, above
             if code == 0:
                 cost = pdist * float(pd) + float(gd) * gdist + occs * float(occ)
                 if cost >= 0 and (
@@ -1169,14 +1192,12 @@ def _plan_core(
                 ):
                     best, best_cost, best_vx, best_vth = ci, cost, sx, sth
                     phase = PHASE_FORWARD
-        n_traj += nf
 
         # phase R: rotate in place toward the goal; ROS's tests in turn, each of which alone
         # rejects a sample (samples clamped to the same velocity share one rollout)
         heading_dist = np.inf
         done = np.zeros(n_rot, dtype=np.bool_)
         for r in range(nth):
-            n_traj += 1
             if slot[r] < 0:  # |th| ≤ dth or th = 0
                 continue
             if (raws[r] < 0 and bar_negative) or (raws[r] > 0 and bar_positive):
@@ -1206,6 +1227,8 @@ def _plan_core(
                     False, lb, occs, best_cost, 1, occ0, sf, size_x, size_y, far, edge, fp, dist,
                     costs, pg, vbuf,
                 )  # fmt: skip
+                n_traj += 1
+                n_pts += pts - 1
                 done[slot[r]] = True
                 r_code[q] = code  # −3 (cannot beat best_cost) stays true: it only decreases
                 r_occ[q] = occ
@@ -1235,9 +1258,11 @@ def _plan_core(
             best_cost = float(code)
         best_vx, best_vth = esc, 0.0
         phase = PHASE_BACKUP
-    if full:
-        stats[0] = n_traj
-        stats[1] = n_pts
+    stats[0] = n_traj
+    stats[1] = n_pts
+    if not full and stats.shape[0] >= 4:
+        stats[2] = pass_rollouts
+        stats[3] = pass_cells
     info[0] = phase
     info[1] = best_cost
     if best_cost < 0:
@@ -1422,15 +1447,15 @@ def _run(
     full: bool,
     cert: float = _CERT_MIN,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The commands and counts; `cert` (cells, at least the proven margin) is the least distance
-    to a cell border at which the fast first pass takes a cell (tests raise it to exercise the
-    fallback)."""
+    """The commands and the work done (P×N×4, `_plan_core`'s stats); `cert` (cells, at least
+    the proven margin) is the least distance to a cell border at which the fast first pass
+    takes a cell (tests raise it to exercise the fallback)."""
     if len(population_params) != len(inflation_radii):
         raise VagnError("fast replay: one inflation radius per parameter set")
     n_steps = len(steps)
     n_members = len(population_params)
     if n_steps == 0 or n_members == 0:
-        return np.zeros((n_members, n_steps, 3)), np.zeros((n_members, n_steps, 2), np.int64)
+        return np.zeros((n_members, n_steps, 3)), np.zeros((n_members, n_steps, 4), np.int64)
     # identical members are evaluated once
     unique: dict[tuple[Any, ...], int] = {}
     member_of = []
@@ -1465,7 +1490,7 @@ def _run(
     costs = TypedList([c for c, _ in slot_lists])
     pgs = TypedList([g for _, g in slot_lists])
     out = np.zeros((len(parsed), n_steps, 3))
-    stats = np.zeros((len(parsed), n_steps, 2), dtype=np.int64)
+    stats = np.zeros((len(parsed), n_steps, 4), dtype=np.int64)
     with numba.parallel_chunksize(1):
         _replay_kernel(ctx.sf, ctx.si, pf, pi, ctx.fps, ctx.dists, costs, pgs, full, out, stats)
     idx = np.asarray(member_of)
@@ -1500,7 +1525,22 @@ def replay_counts(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every sample evaluated as ROS's loop does (no lower-bound pruning): (P×N×3 commands,
     P×N×2 counts of trajectories and of points evaluated, up to each first failing point)."""
-    return _run(steps, population_params, inflation_radii, cost_scaling_factor, True)
+    cmds, stats = _run(steps, population_params, inflation_radii, cost_scaling_factor, True)
+    return cmds, stats[..., :2]
+
+
+def replay_work(
+    steps: Sequence[ReplayStep],
+    population_params: Sequence[dict[str, Any]],
+    inflation_radii: Sequence[float],
+    cost_scaling_factor: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`replay_population_fast`'s commands and the work it actually did (the benchmark's
+    figures of work done): P×N×4 counts of the trajectories evaluated in full (with footprint
+    walks, up to the first failing point or until the running bound cannot win), of their
+    points (point 0's one check included), of the first pass's rollouts and of the cells they
+    checked (shortcuts 3 and 4). Identical members are run once: their rows repeat its counts."""
+    return _run(steps, population_params, inflation_radii, cost_scaling_factor, False)
 
 
 # -- one step with TrajectoryPlanner's persistent state (the closed loop) --------------------------
