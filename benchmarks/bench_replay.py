@@ -1,4 +1,4 @@
-"""TrajectoryPlanner replay throughput: the fast batched replay against the slow reference.
+"""TrajectoryPlanner replay throughput: the compiled, pruned replay against the Python model.
 
 Two pinned cases, each a 125-step context of generated steps (the Jackal's 10 m × 10 m local
 costmap at 0.05 m, 3–9 bins whose edges lie 0.3–2.5 m from the robot's body, a bent plan,
@@ -11,18 +11,28 @@ min_in_place_vel_theta 0.314, escape_vel −0.5, min_vel_theta = −max_vel_thet
      occdist_scale 0.1, path_distance_bias 0.75, goal_distance_bias 1.0, inflation_radius 0.3;
   B. the box's largest sample counts (20, 60) with max_vel_x 2.0, otherwise as A.
 
-Trajectories are the samples ROS evaluates on each step (phases F, R and, when needed, B);
-points are the rollout points ROS's loop visits (to each trajectory's first failing point),
-counted by a full evaluation (`replay_counts`). The reference is the plain per-trajectory loop
-of `tests/planners/tp_reference.py`, timed on a few steps and scaled per step (it also builds
-its own path/goal grids with a Python BFS; that part is timed separately and left out of its
-figures). The per-step numpy model (`replay`) is printed for comparison, timed on a subset of
-steps where it is slow. Building the steps and their grids is not part of the timed replay; its
-cost per step is printed.
+Both sides replay all 125 steps with the same parameter set, warm (the steps' costs and
+path/goal grids built beforehand and shared: `prepare`, which fills the model's own grid cache;
+one untimed run each first), best of `REPEATS` on both sides. The reference is the Python model
+(`replay_model`: `plan_step` → `TrajectoryPlannerModel`, numpy per step), which evaluates every
+sample in full, as ROS's loop does; the compiled replay gives the same commands (checked) but
+skips work that cannot change them (lower bounds, a cheap first pass; `fast_replay`'s
+docstring). Two kinds of rate follow from that:
 
-Figures (baseline: the reference, in the same run): replay_trajectories_per_s_a/_b,
-replay_points_per_s_a/_b, replay_context_eval_ms_a/_b (milliseconds for one parameter set over
-the 125-step context).
+* `..._equivalent`: the full evaluation's counts (`replay_counts`: every sample, each point up
+  to its first failing one) divided by the pruned replay's time — how fast the same decisions
+  come, not work done;
+* `..._evaluated`: the work the pruned replay actually did (`replay_work`): trajectories
+  evaluated in full (footprint walks) and their points, per second of its time. Its first pass
+  (centre cells only, for the bounds) is counted apart and printed in the note.
+
+The baseline of every rate is the model's, which does the full evaluation's work (the two
+counts are equal for it). Building the steps and their grids is not part of either timed
+replay; its cost per step is printed.
+
+Figures: replay_trajectories_per_s_equivalent_a/_b, replay_points_per_s_equivalent_a/_b,
+replay_trajectories_evaluated_per_s_a/_b, replay_points_evaluated_per_s_a/_b,
+replay_context_eval_ms_a/_b (milliseconds for one parameter set over the 125-step context).
 """
 
 from __future__ import annotations
@@ -40,24 +50,21 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 from common import best_of, figure  # noqa: E402
 from tests.planners.test_fast_replay import synthetic_steps  # noqa: E402
-from tests.planners.tp_reference import fifo_grid, reference_plan, seeds_of  # noqa: E402
 
-from vagn.planners.costmap import footprint_cells, oriented_footprint  # noqa: E402
 from vagn.planners.fast_replay import (  # noqa: E402
     prepare,
     replay_counts,
     replay_fast,
     replay_population_fast,
+    replay_work,
 )
-from vagn.planners.replay import ReplayStep, replay_model  # noqa: E402
-from vagn.planners.trajectory_planner import (  # noqa: E402
-    TrajectoryPlannerModel,
-    _ros_yaw_roundtrip,
-)
+from vagn.planners.replay import replay_model  # noqa: E402
 
 N_STEPS = 125
 CSF = 10.0
 RADIUS = 0.3
+REPEATS = 3  #: best of this many timings, on both sides
+FAST_LOOPS = 5  #: the compiled replay's timing is of this many back-to-back replays (~ms each)
 COMMON: dict[str, Any] = {
     "sim_time": 1.7,
     "sim_granularity": 0.025,
@@ -81,32 +88,16 @@ CASES: dict[str, dict[str, Any]] = {
     "a": {**COMMON, "max_vel_x": 0.5, "vx_samples": 6, "vtheta_samples": 20},
     "b": {**COMMON, "max_vel_x": 2.0, "vx_samples": 20, "vtheta_samples": 60},
 }
-REFERENCE_STEPS = {"a": 8, "b": 3}  #: steps the reference is timed on
-MODEL_STEPS = {"a": N_STEPS, "b": 25}  #: steps the per-step model is timed on
 
 
-def reference_grid_time(step: ReplayStep, params: dict[str, Any]) -> float:
-    """The reference's own path/goal grid BFS for one step (s), as reference_plan builds it."""
-    case = step.case("trajectory_planner", params, RADIUS, CSF)
-    plan = TrajectoryPlannerModel(case)._plan()
-    x, y, th = (float(np.float32(v)) for v in case.pose)
-    start = time.perf_counter()
-    within = set(footprint_cells(case.grid, oriented_footprint(case.footprint, x, y, th), True))
-    seeds = seeds_of(case, [(float(a), float(b)) for a, b in plan[:, :2]])
-    fifo_grid(case, seeds, within)
-    fifo_grid(case, seeds[-1:], set())
-    return time.perf_counter() - start
+def fast_seconds(steps: list[Any], params: dict[str, Any]) -> float:
+    """The compiled replay's time for one parameter set over `steps` (s), best of REPEATS."""
 
+    def run() -> None:
+        for _ in range(FAST_LOOPS):
+            replay_fast(steps, params, RADIUS, CSF)
 
-def reference_run(steps: list[ReplayStep], params: dict[str, Any]) -> tuple[float, np.ndarray]:
-    """(seconds, commands) of the reference over `steps`."""
-    cmds = np.zeros((len(steps), 3))
-    start = time.perf_counter()
-    for i, step in enumerate(steps):
-        ok, (sx, sy, sth), _ = reference_plan(step.case("trajectory_planner", params, RADIUS, CSF))
-        if ok:
-            cmds[i] = (sx, sy, _ros_yaw_roundtrip(sth))
-    return time.perf_counter() - start, cmds
+    return best_of(REPEATS, run) / FAST_LOOPS
 
 
 def main() -> None:
@@ -122,58 +113,66 @@ def main() -> None:
         f"{prepare_s / N_STEPS * 1e3:.2f} ms"
     )
     replay_fast(steps[:2], CASES["a"], RADIUS, CSF)  # compile (or load the JIT cache)
-    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads")
-    lines: list[tuple[str, float, str, float | None]] = []
+    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads; best of {REPEATS} "
+          f"on both sides, all {N_STEPS} steps, warm")
+    lines: list[tuple[str, float, str, float, str]] = []
     for name, params in CASES.items():
         cmds, counts = replay_counts(steps, [params], [RADIUS], CSF)
-        traj_per_step = counts[0, :, 0]
-        pts_per_step = counts[0, :, 1]
-        n_traj, n_pts = int(traj_per_step.sum()), int(pts_per_step.sum())
-        fast = replay_fast(steps, params, RADIUS, CSF)
+        n_traj, n_pts = int(counts[0, :, 0].sum()), int(counts[0, :, 1].sum())
+        pruned, work = replay_work(steps, [params], [RADIUS], CSF)
+        w_traj, w_pts, p_roll, p_cells = (int(v) for v in work[0].sum(axis=0))
+        fast = replay_fast(steps, params, RADIUS, CSF)  # also the untimed warm-up run
         assert np.array_equal(fast, cmds[0]), "pruned and full evaluations disagree"
-        fast_s = best_of(9, lambda params=params: replay_fast(steps, params, RADIUS, CSF))
+        assert np.array_equal(fast, pruned[0]), "replay_work is not the pruned replay"
+        fast_s = fast_seconds(steps, params)
 
-        k = MODEL_STEPS[name]
-        sub = steps[:k]
-        model = replay_model(sub, "trajectory_planner", params, RADIUS, CSF)  # also warms its grids
-        same_model = int((model == fast[:k]).all(axis=1).sum())
-        start = time.perf_counter()
-        replay_model(sub, "trajectory_planner", params, RADIUS, CSF)
-        model_s = (time.perf_counter() - start) * N_STEPS / k
+        model = replay_model(steps, "trajectory_planner", params, RADIUS, CSF)  # warm-up
+        same = int((model == fast).all(axis=1).sum())
 
-        r = REFERENCE_STEPS[name]
-        ref_total_s, ref_cmds = reference_run(steps[:r], params)
-        ref_grid_s = sum(reference_grid_time(s, params) for s in steps[:r])
-        ref_traj_s = ref_total_s - ref_grid_s
-        same_ref = int((ref_cmds == fast[:r]).all(axis=1).sum())
-        ref_traj, ref_pts = int(traj_per_step[:r].sum()), int(pts_per_step[:r].sum())
-        ref_ctx_s = ref_traj_s / r * N_STEPS
+        def run_model(params: dict[str, Any] = params) -> None:
+            replay_model(steps, "trajectory_planner", params, RADIUS, CSF)
+
+        model_s = best_of(REPEATS, run_model)
 
         print(
-            f"case {name.upper()}: {n_traj} trajectories, {n_pts} points over {N_STEPS} steps "
-            f"({n_pts / n_traj:.1f} points each); commands equal to the model on {same_model}/{k} "
-            f"steps, to the reference on {same_ref}/{r}"
+            f"case {name.upper()}: full evaluation {n_traj} trajectories, {n_pts} points over "
+            f"{N_STEPS} steps ({n_pts / n_traj:.1f} points each); commands equal to the "
+            f"model's on {same}/{N_STEPS} steps"
         )
         print(
-            f"  fast replay: {fast_s * 1e3:.2f} ms per parameter set, "
-            f"{n_traj / fast_s / 1e6:.2f} M trajectories/s, {n_pts / fast_s / 1e6:.1f} M points/s"
+            f"  pruned replay did: {w_traj} trajectories in full ({w_traj / n_traj:.1%}) with "
+            f"{w_pts} points ({w_pts / n_pts:.1%}); first pass {p_roll} rollouts, {p_cells} "
+            f"centre cells"
         )
         print(
-            f"  numpy model (replay), timed on {k} steps, scaled per step: "
-            f"{model_s * 1e3:.0f} ms per parameter set, {n_traj / model_s / 1e3:.1f} k "
-            f"trajectories/s, {n_pts / model_s / 1e6:.2f} M points/s"
+            f"  compiled replay: {fast_s * 1e3:.2f} ms per parameter set; equivalent "
+            f"{n_traj / fast_s / 1e6:.2f} M trajectories/s, {n_pts / fast_s / 1e6:.1f} M "
+            f"points/s; evaluated {w_traj / fast_s / 1e6:.3f} M trajectories/s, "
+            f"{w_pts / fast_s / 1e6:.2f} M points/s (+ first pass {p_roll / fast_s / 1e6:.2f} M "
+            f"rollouts/s, {p_cells / fast_s / 1e6:.1f} M cells/s)"
         )
         print(
-            f"  reference (tp_reference.py), timed on {r} steps, scaled per step: "
-            f"{ref_total_s / r * 1e3:.0f} ms per step, of which its own grid BFS "
-            f"{ref_grid_s / r * 1e3:.0f} ms; without it {ref_ctx_s:.1f} s per parameter set, "
-            f"{ref_traj / ref_traj_s:.0f} trajectories/s, {ref_pts / ref_traj_s / 1e3:.0f} k "
-            f"points/s"
+            f"  model (replay_model): {model_s * 1e3:.0f} ms per parameter set, "
+            f"{n_traj / model_s / 1e3:.1f} k trajectories/s, {n_pts / model_s / 1e6:.2f} M "
+            f"points/s (every sample in full)"
         )
+        first = (f"first pass (centre cells only, for the bounds) {p_roll} rollouts, {p_cells} "
+                 f"cells, not counted")
+        equivalent = (f"full evaluation's counts ({n_traj} trajectories, {n_pts} points over "
+                      f"{N_STEPS} steps) / the pruned replay's time; not work done")
         lines += [
-            (f"replay_trajectories_per_s_{name}", n_traj / fast_s, "traj/s", ref_traj / ref_traj_s),
-            (f"replay_points_per_s_{name}", n_pts / fast_s, "points/s", ref_pts / ref_traj_s),
-            (f"replay_context_eval_ms_{name}", fast_s * 1e3, "ms", ref_ctx_s * 1e3),
+            (f"replay_trajectories_per_s_equivalent_{name}", n_traj / fast_s, "traj/s",
+             n_traj / model_s, equivalent),
+            (f"replay_points_per_s_equivalent_{name}", n_pts / fast_s, "points/s",
+             n_pts / model_s, equivalent),
+            (f"replay_trajectories_evaluated_per_s_{name}", w_traj / fast_s, "traj/s",
+             n_traj / model_s, f"trajectories the pruned replay evaluated in full ({w_traj}) "
+             f"/ its time; baseline: the model's, every sample in full; {first}"),
+            (f"replay_points_evaluated_per_s_{name}", w_pts / fast_s, "points/s",
+             n_pts / model_s, f"points of the pruned replay's full evaluations ({w_pts}) / "
+             f"its time; baseline: the model's, every sample in full; {first}"),
+            (f"replay_context_eval_ms_{name}", fast_s * 1e3, "ms", model_s * 1e3,
+             f"one parameter set over the {N_STEPS} steps, both warm, best of {REPEATS}"),
         ]
 
     # a CMA-ES population (16 members drawn over APPLD's box) in one call
@@ -196,14 +195,18 @@ def main() -> None:
         radii.append(float(rng.uniform(0.0, 0.5)))
     prepare(steps, radii, CSF)
     _, counts = replay_counts(steps, population, radii, CSF)
-    pop_s = best_of(3, lambda: replay_population_fast(steps, population, radii, CSF))
+    _, work = replay_work(steps, population, radii, CSF)
+    replay_population_fast(steps, population, radii, CSF)
+    pop_s = best_of(REPEATS, lambda: replay_population_fast(steps, population, radii, CSF))
     print(
-        f"population of 16 (box draws) in one call: {pop_s * 1e3:.0f} ms, "
+        f"population of 16 (box draws) in one call: {pop_s * 1e3:.0f} ms; equivalent "
         f"{counts[:, :, 0].sum() / pop_s / 1e6:.2f} M trajectories/s, "
-        f"{counts[:, :, 1].sum() / pop_s / 1e6:.1f} M points/s"
+        f"{counts[:, :, 1].sum() / pop_s / 1e6:.1f} M points/s; evaluated "
+        f"{work[:, :, 0].sum() / pop_s / 1e6:.3f} M trajectories/s, "
+        f"{work[:, :, 1].sum() / pop_s / 1e6:.2f} M points/s"
     )
-    for name, value, unit, baseline in lines:
-        figure(name, value, unit, baseline=baseline)
+    for name, value, unit, baseline, note in lines:
+        figure(name, value, unit, baseline=baseline, note=note)
 
 
 if __name__ == "__main__":
