@@ -4,12 +4,17 @@
 demo (seed 0, segmented by hand from the ground truth); its baseline is one epoch over the same
 frames, measured in the same run, so the ratio says how many epoch-equivalents training took
 (early stopping included).
-`context_latency_ms_{v,vg}`: one raw 96×120 camera frame (and a 720-beam scan) through the
-runtime predictor — preprocessing included — on one thread, batch 1, for the ONNX file
-(onnxruntime, what the robot runs) and the TorchScript file; the baseline is the same network
-called eagerly in torch. `context_latency_ms_vg_256x320`: the same at the paper's input size
-(untrained weights: latency does not depend on them). Target: ≤ 5 ms per frame (the paper runs
-the predictor at 5 Hz, i.e. a 200 ms budget).
+`context_latency_ms_{v,vg}`: one raw camera-sized frame (`FRAME_HW`, bgr8) and a 720-beam
+scan through the runtime predictor (`ContextPredictor.probabilities`: BGR→RGB, the resize to
+the model's input, scaling, the scan's pooling, the network, softmax) on one thread, batch 1,
+for the ONNX file (onnxruntime, what the robot runs) and the TorchScript file. The baseline
+does the same work with the same network called eagerly in torch: the same preprocessing
+(`vagn.runtime.preprocess`, the frame resized in the timed path), the network, softmax. Both
+sides: the best of `TIMINGS` timings of `RUNS` frames each.
+`context_latency_ms_vg_256x320`: the same at the paper's input size (untrained weights: latency
+does not depend on them). The frame is 480×600, a 480-row camera at the models' 4:5 aspect
+(a 480×640 frame is 3:4, which vagn refuses for a 4:5 model rather than distort it). Target:
+≤ 5 ms per frame (the paper runs the predictor at 5 Hz, i.e. a 200 ms budget).
 """
 
 from __future__ import annotations
@@ -30,25 +35,40 @@ from vagn.context.core import train
 from vagn.context.export import export, metadata
 from vagn.context.networks import build
 from vagn.ingest import ingest
+from vagn.runtime.model_file import ContextModel, softmax
 from vagn.runtime.predictor import ContextPredictor
+from vagn.runtime.preprocess import image_to_input, scan_to_input
 from vagn.segment.core import segment
 from vagn.sim.simulate import simulate
+
+FRAME_HW = (480, 600)  #: the raw camera frame (H × W) every latency figure resizes
+RUNS = 20  #: frames per timing: short, so that some timing of a loaded machine runs undisturbed
+TIMINGS = 30  #: best of this many
 
 
 def latency_ms(model_file: Path, image: np.ndarray, scan: np.ndarray) -> float:
     predictor = ContextPredictor(str(model_file))
     predictor.probabilities(image, "bgr8", scan)  # warm-up
-    runs = 200
-    return best_of(5, lambda: [predictor.probabilities(image, "bgr8", scan)
-                               for _ in range(runs)]) / runs * 1e3
+    return best_of(TIMINGS, lambda: [predictor.probabilities(image, "bgr8", scan)
+                                     for _ in range(RUNS)]) / RUNS * 1e3
 
 
-def eager_ms(network: torch.nn.Module, hw: tuple[int, int], modality: str) -> float:
-    args = [torch.rand(1, 3, *hw)] + ([torch.rand(1, 180)] if modality == "vg" else [])
-    runs = 200
+def eager_ms(network: torch.nn.Module, model_file: Path, image: np.ndarray,
+             scan: np.ndarray) -> float:
+    """The predictor's work with the network called eagerly: the same preprocessing (the model
+    file's input size and scan settings) of the same raw frame and scan, the network, softmax."""
+    meta = ContextModel(str(model_file)).metadata
+
+    def frame() -> np.ndarray:
+        args = [torch.from_numpy(image_to_input(image, "bgr8", meta.input_size)[None])]
+        if meta.modality == "vg":
+            args.append(torch.from_numpy(scan_to_input(
+                scan, meta.scan_beams, meta.scan_clip_m, meta.scan_beams_in)[None]))
+        return softmax(network(*args).numpy())[0]
+
     with torch.no_grad():
-        network(*args)
-        return best_of(5, lambda: [network(*args) for _ in range(runs)]) / runs * 1e3
+        frame()
+        return best_of(TIMINGS, lambda: [frame() for _ in range(RUNS)]) / RUNS * 1e3
 
 
 def main() -> None:
@@ -73,19 +93,27 @@ def main() -> None:
                                       seed=0, on_epoch=tick)
             train_s += time.perf_counter() - start
             epoch_s += float(np.median(np.diff([start, *epochs])))
-        figure("train_default_s", train_s, "s", baseline=epoch_s)
+        figure("train_default_s", train_s, "s", baseline=epoch_s,
+               note="V and VG; baseline: the sum of their median epoch times (ratio: "
+                    "epoch-equivalents)")
         for modality, result in results.items():
             print(f"# {modality}: validation accuracy {result.val_accuracy:.3f}, "
                   f"{result.epochs_run} epochs")
         torch.set_num_threads(1)
-        image = rng.integers(0, 256, (96, 120, 3), dtype=np.uint8)
+        image = rng.integers(0, 256, (*FRAME_HW, 3), dtype=np.uint8)
         scan = rng.uniform(0.2, 10.0, 720).astype(np.float32)
+        h, w = FRAME_HW
         for modality, result in results.items():
-            base = eager_ms(result.network, (96, 120), modality)
+            base = eager_ms(result.network, result.onnx_path, image, scan)
+            size = "×".join(str(v) for v in config.context.input_size)
+            note = (f"a raw {h}×{w} bgr8 frame (and a 720-beam scan) to probabilities, "
+                    f"resized to {size}; baseline: the same preprocessing, the network eagerly in "
+                    f"torch; 1 thread")
             figure(f"context_latency_ms_{modality}", latency_ms(result.onnx_path, image, scan),
-                   "ms", baseline=base)
+                   "ms", baseline=base, note=f"ONNX (onnxruntime): {note}")
             figure(f"context_latency_ms_{modality}_torchscript",
-                   latency_ms(result.model_path, image, scan), "ms", baseline=base)
+                   latency_ms(result.model_path, image, scan), "ms", baseline=base,
+                   note=f"TorchScript: {note}")
         hw = (256, 320)
         net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
         meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", hw, (0.5,) * 3, (0.25,) * 3,
@@ -93,9 +121,10 @@ def main() -> None:
         x = rng.uniform(0, 1, (2, 3, *hw)).astype(np.float32)
         s = rng.uniform(0, 1, (2, 180)).astype(np.float32)
         export(net, meta, root / "big.pt", root / "big.onnx", x, s)
-        big_image = rng.integers(0, 256, (256, 320, 3), dtype=np.uint8)
-        figure("context_latency_ms_vg_256x320", latency_ms(root / "big.onnx", big_image, scan),
-               "ms", baseline=eager_ms(net, hw, "vg"))
+        figure("context_latency_ms_vg_256x320", latency_ms(root / "big.onnx", image, scan),
+               "ms", baseline=eager_ms(net, root / "big.onnx", image, scan),
+               note=f"ONNX, untrained VG at 256×320: a raw {h}×{w} bgr8 frame resized to it; "
+                    f"baseline: the same preprocessing, the network eagerly in torch; 1 thread")
 
 
 if __name__ == "__main__":
