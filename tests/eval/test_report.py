@@ -20,7 +20,7 @@ from vagn.eval.result import EvaluationResult
 from vagn.sim.course import COURSES_DIR, Course
 
 
-@pytest.mark.parametrize("name", ["jackal_course", "l_course"])
+@pytest.mark.parametrize("name", ["jackal_course", "l_course", "s_course"])
 def test_the_figures_lay_out_on_the_built_in_courses(name: str, tmp_path: Path) -> None:
     course = Course.from_yaml(COURSES_DIR / f"{name}.yaml")
     demo = demonstration_trial(course, Config(), seed=0)
@@ -100,7 +100,7 @@ def _table(text: str, title: str) -> list[list[str]]:
 
 
 def test_the_contexts_of_the_built_in_courses() -> None:
-    for name in ("jackal_course", "l_course"):
+    for name in ("jackal_course", "l_course", "s_course"):
         classes = report.ContextClasses.of(Course.from_yaml(COURSES_DIR / f"{name}.yaml"))
         assert classes.names == ("GO", "CO", "GH", "GN", "CH", "CN")
         assert classes.obstacle == ("GH", "GN", "CH", "CN")

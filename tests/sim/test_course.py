@@ -33,6 +33,7 @@ def test_shipped_courses_have_all_six_contexts_along_the_route(path: Path) -> No
 DOCUMENTED_ROUTES = {
     "jackal_course": ("GO", "GH", "CO", "CH", "CO", "CN", "GN", "GO", "CO"),
     "l_course": ("CO", "CN", "GO", "GH", "GO", "CO", "CH", "GN", "GO"),
+    "s_course": ("GO", "GN", "GO", "CO", "CH", "CO", "CN", "GO", "GH"),
 }
 SHORTEST_STRETCH_M = 0.6  # the slivers were 0.2–0.5 m; l_course's shortest stretches are 0.7 m
 

@@ -67,9 +67,12 @@ def test_other_seeds_stay_collision_free_and_on_spec(seed: int) -> None:
     _check_behaviour(course, demo)
 
 
-def test_second_course() -> None:
-    course = Course.from_yaml(COURSES_DIR / "l_course.yaml")
-    _check_behaviour(course, _run(course))
+@pytest.mark.parametrize("name", ["l_course", "s_course"])
+def test_the_other_courses(name: str) -> None:
+    course = Course.from_yaml(COURSES_DIR / f"{name}.yaml")
+    demo = _run(course)
+    _check_behaviour(course, demo)
+    assert np.hypot(*(demo.poses[-1, :2] - course.goal)) < CFG.sim.goal_tolerance_m
 
 
 def test_the_demonstrator_config_drives_the_behaviour() -> None:
