@@ -267,6 +267,12 @@ def test_a_demo_without_scans_or_poses_is_refused(small: Path, tmp_path: Path) -
     with pytest.raises(VagnError, match="no scans"):
         rebuild_world(no_scans, CFG)
     assert_nothing_written(no_scans)
+    r = run_vagn("world", no_scans)
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip()
+    assert err.startswith("error: ") and "\n" not in err and "has no scans" in err
+    assert "Traceback" not in r.stderr
+    assert_nothing_written(no_scans)
     no_poses = tmp_path / "no_poses"
     shutil.copytree(small, no_poses)
     (no_poses / "pose.npy").unlink()
