@@ -340,3 +340,27 @@ def test_footprint_contact_equals_the_reference() -> None:
         assert got == reference_contact(x, y, yaw, polygon, occ, cells, frame), (x, y, yaw)
         seen.add(got)
     assert seen == {(False, False), (True, False), (False, True), (True, True)}
+
+
+def test_footprint_clearances_match_the_polygon_against_every_return() -> None:
+    from vagn.sim.geometry import circle_clearance
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-3, 3, (400, 2))
+    frame = oc.GridFrame.covering(-4.0, -4.0, 4.0, 4.0, 0.05)
+    occ = np.zeros(frame.shape, dtype=np.int8)
+    row, col = frame.cell_of(points)
+    occ[row, col] = oc.OCCUPIED
+    cells = oc.CellPoints.of(points, frame)
+    footprint = np.array([[-0.25, -0.2], [0.25, -0.2], [0.25, 0.2], [-0.25, 0.2]])
+    poses = np.column_stack([rng.uniform(-2, 2, (50, 2)), rng.uniform(-np.pi, np.pi, 50)])
+    got = oc.footprint_clearances(poses, footprint, occ, cells, frame, 1.0)
+    circles = np.column_stack([points, np.zeros(len(points))])
+    want = np.minimum(circle_clearance(poses, footprint, circles).min(axis=1), 1.0)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert (got < 0).any()  # returns inside some footprints
+    near = oc.footprint_clearances(poses, footprint, occ, cells, frame, 0.05)
+    np.testing.assert_allclose(near, np.minimum(want, 0.05), atol=1e-12)
+    assert (near == 0.05).any()
+    empty = np.zeros(frame.shape, dtype=np.int8)
+    assert (oc.footprint_clearances(poses, footprint, empty, cells, frame, 0.7) == 0.7).all()

@@ -262,15 +262,18 @@ MODES = {"points": 0, "cells": 1}
 def cast_scan(laser_x: float, laser_y: float, yaw: float, directions: np.ndarray,
               occupancy: np.ndarray, cells: CellPoints, frame: GridFrame,
               range_min_m: float, range_max_m: float, radius_m: float,
-              mode: str = "points") -> np.ndarray:
+              mode: str = "points", exact_within_m: float = math.inf) -> np.ndarray:
     """One scan (float32 ranges, +inf for no return: nothing hit within range_max, or a
     return nearer than range_min) from the laser at (x, y) with heading `yaw` (see the module
-    docstring). `directions` B×2 as `beam_directions` gives them."""
+    docstring). `directions` B×2 as `beam_directions` gives them. In "points" mode a beam
+    that meets its first occupied cell farther than `exact_within_m` (in the plane) takes
+    that cell's middle, as "cells" does: 8× cheaper, for readers to whom a far return's exact
+    range does not matter (a local costmap beyond its obstacle and raytrace ranges)."""
     out = np.empty(directions.shape[0], dtype=np.float32)
     _cast(out, float(laser_x), float(laser_y), math.cos(yaw), math.sin(yaw),
           directions, occupancy, cells.start, cells.points, frame.origin_x_m,
           frame.origin_y_m, frame.resolution_m, float(range_min_m), float(range_max_m),
-          float(radius_m), MODES[mode])
+          float(radius_m), MODES[mode], float(exact_within_m))
     return out
 
 
@@ -278,7 +281,7 @@ def cast_scan(laser_x: float, laser_y: float, yaw: float, directions: np.ndarray
 def _cast(out: np.ndarray, lx: float, ly: float, c: float, s: float, dirs: np.ndarray,
           occ: np.ndarray, start: np.ndarray, pts: np.ndarray, gx: float, gy: float,
           res: float, range_min: float, range_max: float, radius: float,
-          mode: int) -> None:  # pragma: no cover (compiled)
+          mode: int, exact_within: float) -> None:  # pragma: no cover (compiled)
     ny, nx = occ.shape
     for b in range(dirs.shape[0]):
         dx = c * dirs[b, 0] - s * dirs[b, 1]
@@ -300,6 +303,7 @@ def _cast(out: np.ndarray, lx: float, ly: float, c: float, s: float, dirs: np.nd
         t_dy = res / abs(dy) if step_y != 0 else math.inf
         t_in = 0.0
         found = math.inf
+        coarse = mode == 1
         # over a run of consecutive occupied cells, from the returns in and around them that
         # lie within a cell of the beam: the nearest on either side (distance, range), the
         # nearest within `radius`, the nearest at all
@@ -311,8 +315,9 @@ def _cast(out: np.ndarray, lx: float, ly: float, c: float, s: float, dirs: np.nd
             t_out = min(t_max_x, t_max_y)
             inside = 0 <= ix < nx and 0 <= iy < ny
             if inside and occ[iy, ix] == 100:
-                if mode == 1:
+                if mode == 1 or (not run and t_in * norm > exact_within):
                     found = 0.5 * (t_in + min(t_out, range_max))
+                    coarse = True
                     break
                 if not run:
                     run, run_in = True, t_in
@@ -370,7 +375,7 @@ def _cast(out: np.ndarray, lx: float, ly: float, c: float, s: float, dirs: np.nd
         if found == math.inf and run:
             found = t_near if t_near < math.inf else (
                 t_any if t_any < math.inf else 0.5 * (run_in + run_out))
-        if found < math.inf and mode == 0:
+        if found < math.inf and not coarse:
             for _ in range(2):  # once more from the better estimate: a disc around it
                 found = _surface_crossing(found, lx, ly, dx, dy, occ, start, pts, gx, gy,
                                           res, res)
@@ -491,3 +496,60 @@ def _contact(x: float, y: float, c: float, s: float, polygon: np.ndarray, occ: n
                     flags |= 1
                     break
     return flags
+
+
+# ------------------------------------------------------------------------------- clearance
+def footprint_clearances(poses: np.ndarray, polygon: np.ndarray, occupancy: np.ndarray,
+                         cells: CellPoints, frame: GridFrame, cap_m: float) -> np.ndarray:
+    """N: the distance from the footprint polygon (P×2, robot frame) at each pose (N×3) to
+    the nearest return of an occupied cell, capped at `cap_m` (negative, the depth, when a
+    return lies inside it). `vagn.sim.geometry.circle_clearance` against every return is the
+    slow reference."""
+    poses = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 3))
+    out = np.empty(len(poses))
+    _clearances(out, poses, np.ascontiguousarray(polygon, dtype=np.float64), occupancy,
+                cells.start, cells.points, frame.origin_x_m, frame.origin_y_m,
+                frame.resolution_m, float(cap_m))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clearances(out: np.ndarray, poses: np.ndarray, polygon: np.ndarray, occ: np.ndarray,
+                start: np.ndarray, pts: np.ndarray, gx: float, gy: float, res: float,
+                cap: float) -> None:  # pragma: no cover (compiled)
+    ny, nx = occ.shape
+    n = polygon.shape[0]
+    placed = np.empty((n, 2))
+    for p in range(poses.shape[0]):
+        x, y = poses[p, 0], poses[p, 1]
+        c, s = math.cos(poses[p, 2]), math.sin(poses[p, 2])
+        for i in range(n):
+            placed[i, 0] = x + c * polygon[i, 0] - s * polygon[i, 1]
+            placed[i, 1] = y + s * polygon[i, 0] + c * polygon[i, 1]
+        j0 = int(math.floor((placed[:, 0].min() - cap - gx) / res))
+        j1 = int(math.floor((placed[:, 0].max() + cap - gx) / res))
+        i0 = int(math.floor((placed[:, 1].min() - cap - gy) / res))
+        i1 = int(math.floor((placed[:, 1].max() + cap - gy) / res))
+        best = cap
+        for i in range(max(i0, 0), min(i1, ny - 1) + 1):
+            for j in range(max(j0, 0), min(j1, nx - 1) + 1):
+                if occ[i, j] != 100:
+                    continue
+                k = i * nx + j
+                for q in range(start[k], start[k + 1]):
+                    px, py = pts[q, 0], pts[q, 1]
+                    d = math.inf
+                    for e in range(n):
+                        ax, ay = placed[e, 0], placed[e, 1]
+                        bx, by = placed[(e + 1) % n, 0], placed[(e + 1) % n, 1]
+                        abx, aby = bx - ax, by - ay
+                        t = ((px - ax) * abx + (py - ay) * aby) / max(abx * abx + aby * aby,
+                                                                       1e-18)
+                        t = min(max(t, 0.0), 1.0)
+                        ex, ey = px - (ax + t * abx), py - (ay + t * aby)
+                        d = min(d, math.sqrt(ex * ex + ey * ey))
+                    if _inside(px, py, placed):
+                        d = -d
+                    if d < best:
+                        best = d
+        out[p] = best
