@@ -123,9 +123,36 @@ def test_move_base_drives_the_real_bags_world_to_the_goal(real_world: WorldMap,
     assert np.hypot(*(rollout.poses[-1, :2] - real_world.goal_xy)) <= config.sim.goal_tolerance_m
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "vagn.sim.rebuilt.demo_frame tests getattr(demo, 'map_pose', None), but Demo.map_pose is a "
-    "property that is never None (it is `pose` without map→odom), so a demo without map→odom "
-    "gets a world labelled 'map'"))
 def test_a_world_without_map_to_odom_is_in_the_odometry_frame(real_world: WorldMap) -> None:
     assert real_world.manifest["frame"] == "odom"
+
+
+def test_the_real_bag_gets_a_refined_single_context_set(real_demo: Path, real_bag: RealBag,
+                                                        tmp_path: Path) -> None:
+    """`vagn tune --closed-loop` on the real bag's demo, one context over the whole recording:
+    its world is rebuilt on the way (the plan on its grid), and the context's Eq. 1 set is
+    refined there, driven from the recording's own states, with a held-out start."""
+    import shutil
+
+    from vagn.segment.segments import from_labels
+    from vagn.tune.core import tune
+
+    demo_dir = tmp_path / "demo"
+    shutil.copytree(real_demo, demo_dir)
+    demo = Demo.load(demo_dir)
+    step_s = float(np.median(np.diff(demo.stamp_ns))) / 1e9
+    from_labels(("ALL",), demo.stamp_ns, np.zeros(demo.num_steps, dtype=np.int64), step_s,
+                "one context").write(demo_dir / "segments.yaml")
+    config = real_bag.config.with_overrides(tune={
+        "budget": 24, "popsize": 6, "closed_loop": {"budget": 12, "popsize": 6,
+                                                    "finalists": 2}})
+    result = tune(demo_dir, tmp_path / "lib.yaml", config, closed_loop=True, seed=0)
+    world = WorldMap.load(demo_dir / "world")
+    assert world.plan_source == "grid" and world.manifest["frame"] == "odom"
+    record = result.library.contexts["ALL"].fit["closed_loop"]
+    assert not record["fallback"] and record["starts"] >= 3 and record["held_out"] >= 1
+    assert record["evaluations"] >= 12 and record["chosen"] in ("refined", "eq1")
+    assert record["holdout_refined"]["loss"] <= record["holdout_eq1"]["loss"]
+    assert record["train_eq1"]["collisions"] == 0  # the recording's own states are drivable
+    whole = result.library.meta["closed_loop"]["whole_demo"]
+    assert whole["refined"]["outcome"] == "goal", whole["refined"]["outcome"]

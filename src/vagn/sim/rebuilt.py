@@ -86,15 +86,14 @@ START_SNAP_M = 0.5  #: a start closer to a return than the footprint fits joins 
 # ------------------------------------------------------------------------------- the demo
 def demo_poses(demo: Demo) -> np.ndarray:
     """The demo's robot poses (N×3 x, y, yaw) in the world's frame: `map_pose` (map→odom
-    applied) when the demo has it, else the odometry `pose`. Every pose the world takes from
-    a demo comes through here."""
-    map_pose = getattr(demo, "map_pose", None)
-    return np.asarray(demo.pose if map_pose is None else map_pose, dtype=np.float64)
+    applied; the odometry `pose` itself when the demo has no map→odom). Every pose the world
+    takes from a demo comes through here."""
+    return np.asarray(demo.map_pose, dtype=np.float64)
 
 
 def demo_frame(demo: Demo) -> str:
-    """"map" when the demo's poses come with map→odom applied, else "odom"."""
-    return "odom" if getattr(demo, "map_pose", None) is None else "map"
+    """"map" when the demo has map→odom (its poses are corrected with it), else "odom"."""
+    return "odom" if getattr(demo, "map_to_odom", None) is None else "map"
 
 
 def odom_in_world(demo: Demo) -> np.ndarray:
@@ -502,6 +501,9 @@ class RebuiltWorld:
             raise VagnError(f"cast_mode must be one of {', '.join(oc.MODES)}, got '{cast_mode}'")
         self.world, self.demo, self.config = world, demo, config
         self.cast_mode = cast_mode
+        #: returns farther than this (in the plane) from the laser take their cell's middle
+        #: (`vagn.sim.occupancy.cast_scan`); inf: every return refined
+        self.exact_within_m = math.inf
         self.scan_noise_std_m = float(scan_noise_std_m)
         self.frame = world.frame
         self.scan = world.scan
@@ -630,7 +632,8 @@ class RebuiltWorld:
         (lx, ly), = oc.laser_origins(np.array([[x, y, yaw]]), self.scan.mount_xy)
         return oc.cast_scan(lx, ly, yaw, self.scan.directions, self.occupancy, self.cells,
                             self.frame, self.scan.range_min_m, self.scan.range_max_m,
-                            self.world.manifest["mapper"]["point_spacing_m"], self.cast_mode)
+                            self.world.manifest["mapper"]["point_spacing_m"], self.cast_mode,
+                            self.exact_within_m)
 
     def _observe(self) -> Observation:
         ranges = self.cast(self.pose)
