@@ -200,6 +200,31 @@ tune:                              # CMA-ES per context (Eq. 1)
   sigma0: 0.3                      # of each box's width
   min_steps: 30
   too_few_steps: error             # or: default (keep the default set, flagged in the library)
+  closed_loop:                     # the refinement in closed loop (vagn.tune.closed_loop)
+    enabled: false                 # off: exactly the Eq. 1 library; the pipeline turns it on
+    free: null                     # what it moves (null: tune.free); the rest keeps Eq. 1's
+    budget: 300                    # candidate sets per context (at least; whole generations)
+    popsize: 16
+    sigma0: 0.15                   # of each box's width, around Eq. 1's optimum
+    start_every_s: 2.0             # starts: each segment's first step, then this often
+    horizon_s: 3.0                 # a rollout's demonstrated stretch, at most ...
+    past_obstacle_s: 0.5           # ... extended this far past a closest approach in it
+    obstacle_clearance_m: 0.8      # closest approach: a local minimum of the demo's clearance
+    min_start_s: 1.0               # a start needs this much of its segment ahead
+    holdout_every: 3               # the 2nd, 5th, ... start of a context is held out
+    finalists: 5                   # the search's best sets, tried on the held-out starts
+    time_factor: 2.0               # a rollout's time limit: factor × the demo's time + slack
+    time_slack_s: 1.0
+    stall_timeout_s: 1.5           # a rollout that moved < 5 cm this long ends (stalled)
+    clearance_cap_m: 1.0           # clearances compared up to this
+    scan_noise_std_m: 0.0          # range noise on the rebuilt world's scans
+    weights:                       # fixed before any result was reported
+      path: 1.0                    # per m of mean path distance (both ways)
+      speed: 1.0                   # per unit of sqrt(weight_v dv² + weight_w dω²)
+      clearance: 1.0               # per m of clearance difference
+      unknown: 1.0                 # × share of ticks in unknown space
+      not_arrived: 2.0             # × share of the stretch not driven
+      collision: 100.0             # per collided rollout
 
 context:                           # the context predictor (vagn train; the runtime predictor)
   input_size: [96, 120]            # network input H × W; camera images are resized to it

@@ -315,8 +315,19 @@ def tune(
         Optional[str],  # noqa: UP045
         typer.Option("--planner", help="trajectory_planner (default) or dwa_local_planner"),
     ] = None,
+    closed_loop: Annotated[
+        Optional[bool],  # noqa: UP045
+        typer.Option("--closed-loop/--no-closed-loop",
+                     help="refine each set in the world rebuilt from the demo (default: "
+                          "tune.closed_loop.enabled)"),
+    ] = None,
+    eq1_out: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--eq1-out", help="with --closed-loop: also write the Eq. 1 library here"),
+    ] = None,
 ) -> None:
-    """Tune the planner's parameters per context with CMA-ES (Eq. 1) into a library.
+    """Tune the planner's parameters per context with CMA-ES (Eq. 1) into a library, then
+    (--closed-loop) refine each context's set by driving move_base in the demo's rebuilt world.
 
     Example: vagn tune runs/demo/demo --out runs/demo/library.yaml --workers 2 --seed 0
     """
@@ -343,7 +354,8 @@ def tune(
             bar.update(tasks[name], completed=min(evaluations, total), best=f"{best:.4f}")
 
         result = run_tune(demo, out, cfg, segments=segments, workers=workers, seed=seed,
-                          budget=n_budget, resume=resume, progress=report)
+                          budget=n_budget, resume=resume, progress=report,
+                          closed_loop=closed_loop, eq1_out=eq1_out)
     table = Table(title=f"{result.library.planner} library → {result.path}")
     for col in ("context", "steps", "loss (defaults)", "loss (tuned)", "evaluations", "time (s)"):
         table.add_column(col, justify="right")
@@ -352,6 +364,16 @@ def tune(
                       "defaults (too few steps)" if fallback else f"{after:.4f}",
                       str(evals), f"{secs:.1f}")
     out_console.print(table)
+    rows = result.closed_loop_table()
+    if rows:
+        cl = Table(title="closed loop (Eq. 1 set → refined set; held-out starts select)")
+        for col in ("context", "starts", "held out", "train loss", "held-out loss", "chosen"):
+            cl.add_column(col, justify="right")
+        for name, starts, held, train, holdout, chosen in rows:
+            cl.add_row(name, str(starts), str(held), train, holdout, chosen)
+        out_console.print(cl)
+        for line in result.whole_demo_lines():
+            out_console.print(line, highlight=False)
 
 
 @app.command("replay")
@@ -525,6 +547,15 @@ def evaluate(
         Optional[Path],  # noqa: UP045
         typer.Option("--bundle-v", help="bundle of the V predictor (VAGN-V)"),
     ] = None,
+    bundle_vg_eq1: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-vg-eq1", help="the VG bundle of the Eq. 1 library "
+                     "(VAGN-VG-eq1, VAGN-oracle-eq1)"),
+    ] = None,
+    bundle_v_eq1: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-v-eq1", help="the V bundle of the Eq. 1 library (VAGN-V-eq1)"),
+    ] = None,
     single_theta: Annotated[
         Optional[Path],  # noqa: UP045
         typer.Option("--single-theta", help="library with one set over the whole demo"),
@@ -543,7 +574,8 @@ def evaluate(
     trials: Annotated[int, typer.Option("--trials", help="trials per method")] = 10,
     methods: Annotated[
         Optional[str],  # noqa: UP045
-        typer.Option("--methods", help="comma-separated subset (default: all eight)"),
+        typer.Option("--methods", help="comma-separated subset (default: all eight, and the "
+                     "-eq1 rows of the Eq. 1 bundles given)"),
     ] = None,
     workers: Annotated[int, typer.Option("--workers", "-j")] = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -557,9 +589,8 @@ def evaluate(
     On another course: add --course configs/courses/l_course.yaml --demonstrator-seed 0.
     """
     from vagn.eval.core import evaluate as run_evaluate
-    from vagn.eval.methods import METHODS
 
-    chosen = tuple(x.strip() for x in methods.split(",")) if methods else METHODS
+    chosen = tuple(x.strip() for x in methods.split(",")) if methods else None
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(),
                   console=err_console, disable=not err_console.is_terminal) as bar:
         tasks: dict[str, Any] = {}
@@ -572,7 +603,8 @@ def evaluate(
         result = run_evaluate(demo, out, Config.from_yaml(config), bundle_v=bundle_v,
                               bundle_vg=bundle_vg, single_theta=single_theta, course=course,
                               trials=trials, seed=seed, workers=workers, methods=chosen,
-                              progress=report, demonstrator_seed=demonstrator_seed)
+                              progress=report, demonstrator_seed=demonstrator_seed,
+                              bundle_v_eq1=bundle_v_eq1, bundle_vg_eq1=bundle_vg_eq1)
     out_console.print((out / "tables.md").read_text(), highlight=False, markup=False)
     out_console.print(f"report: {result.out} ({result.wall_s:.0f} s)", highlight=False)
 

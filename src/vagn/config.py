@@ -8,6 +8,7 @@ live in `configs/jackal.yaml`; the dataclass defaults below are ROS's own where 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -629,6 +630,71 @@ class HarnessConfig:
 
 
 @dataclass(frozen=True)
+class ClosedLoopWeights:
+    """The closed-loop objective's weights (`vagn.tune.closed_loop`): fixed before any result
+    is reported, not tuned to the targets."""
+
+    path: float = 1.0  #: per m of mean distance between the driven and demonstrated paths
+    speed: float = 1.0  #: per unit of the H-weighted (v, ω) difference matched by progress
+    clearance: float = 1.0  #: per m of clearance difference from the demonstrator's
+    unknown: float = 1.0  #: times the share of the rollout's ticks in unknown space
+    not_arrived: float = 2.0  #: times the share of the stretch's length not driven
+    collision: float = 100.0  #: per collided rollout, unweighted: a collision never wins
+
+    def validate(self, where: str) -> None:
+        for name, value in dataclasses.asdict(self).items():
+            if not (value >= 0 and math.isfinite(value)):
+                raise VagnError(f"{where}: tune.closed_loop.weights.{name} must be ≥ 0")
+
+
+@dataclass(frozen=True)
+class ClosedLoopTuneConfig:
+    """The refinement of each context's Eq. 1 set by driving move_base's loop in the world
+    rebuilt from the demo (`vagn.tune.closed_loop`, `vagn.tune.refine`)."""
+
+    enabled: bool = False  #: off: `vagn tune` writes exactly the Eq. 1 library
+    #: what the refinement moves (None: `tune.free`, all eight); the others keep Eq. 1's
+    #: values. Moving only the weights and the berth (occdist_scale, path/goal_distance_bias,
+    #: inflation_radius) was tried on the default demo: the search then fitted its training
+    #: starts as much and lost on the held-out ones in every context (issue 21's note)
+    free: tuple[str, ...] | None = None
+    budget: int = 300  #: candidate sets per context (each driven from every training start)
+    popsize: int = 16
+    sigma0: float = 0.15  #: of each box's width: a refinement around Eq. 1's optimum
+    start_every_s: float = 2.0  #: a start at each segment's first step, then this often
+    horizon_s: float = 3.0  #: a rollout's demonstrated stretch, at most (see extension) ...
+    past_obstacle_s: float = 0.5  #: ... extended to this long past a closest approach in it
+    obstacle_clearance_m: float = 0.8  #: a closest approach: a local minimum of the
+    #: demonstrator's clearance below this
+    min_start_s: float = 1.0  #: a start needs this much of its segment ahead of it
+    holdout_every: int = 3  #: of a context's starts, every this-many-th (the 2nd, 5th, ...)
+    #: is held out: the final set is selected on them
+    finalists: int = 5  #: the best sets of the search, tried on the held-out starts
+    time_factor: float = 2.0  #: a rollout's time limit: this × the demonstrator's time on
+    time_slack_s: float = 1.0  #: the stretch, plus this
+    stall_timeout_s: float = 1.5  #: a rollout that moved less than 5 cm for this long ends
+    clearance_cap_m: float = 1.0  #: clearances are compared up to this (open space beyond)
+    scan_noise_std_m: float = 0.0  #: range noise added to the rebuilt world's scans
+    weights: ClosedLoopWeights = field(default_factory=ClosedLoopWeights)
+
+    def validate(self, where: str) -> None:
+        w = f"{where}: tune.closed_loop"
+        if self.budget < 1 or self.popsize < 2 or not 0 < self.sigma0 <= 1:
+            raise VagnError(f"{w}: budget ≥ 1, popsize ≥ 2 and 0 < sigma0 ≤ 1 are required")
+        if min(self.start_every_s, self.horizon_s, self.min_start_s, self.time_factor,
+               self.clearance_cap_m, self.obstacle_clearance_m) <= 0:
+            raise VagnError(f"{w}: start_every_s, horizon_s, min_start_s, time_factor, "
+                            "clearance_cap_m and obstacle_clearance_m must be positive")
+        if min(self.past_obstacle_s, self.time_slack_s, self.scan_noise_std_m) < 0 or (
+                self.stall_timeout_s <= 0):
+            raise VagnError(f"{w}: past_obstacle_s, time_slack_s and scan_noise_std_m must "
+                            "be ≥ 0, stall_timeout_s > 0")
+        if self.holdout_every < 2 or self.finalists < 1:
+            raise VagnError(f"{w}: holdout_every ≥ 2 and finalists ≥ 1 are required")
+        self.weights.validate(where)
+
+
+@dataclass(frozen=True)
 class TuneConfig:
     """CMA-ES per context (Eq. 1): which parameters, their boxes, the loss weights, the budget."""
 
@@ -645,11 +711,17 @@ class TuneConfig:
     sigma0: float = 0.3  #: initial step size, as a fraction of each box's width
     min_steps: int = 30  #: a context with fewer steps ...
     too_few_steps: str = "error"  #: ... is an error, or ("default") keeps the defaults, flagged
+    closed_loop: ClosedLoopTuneConfig = field(default_factory=ClosedLoopTuneConfig)
 
     def free_names(self, planner: str) -> tuple[str, ...]:
         from vagn.planners.params import space_for
 
         return tuple(self.free) if self.free is not None else tuple(space_for(planner).names)
+
+    def closed_loop_free(self, planner: str) -> tuple[str, ...]:
+        """What the closed-loop refinement moves: `closed_loop.free`, else `free_names`."""
+        cl = self.closed_loop.free
+        return tuple(cl) if cl is not None else self.free_names(planner)
 
     def validate(self, where: str, planner: str) -> None:
         from vagn.planners.params import space_for
@@ -675,6 +747,14 @@ class TuneConfig:
             raise VagnError(f"{where}: tune.free must name at least one parameter (or be null)")
         if self.too_few_steps not in ("error", "default"):
             raise VagnError(f"{where}: tune.too_few_steps must be 'error' or 'default'")
+        self.closed_loop.validate(where)
+        unknown = sorted(set(self.closed_loop.free or ()) - names)
+        if unknown:
+            raise VagnError(f"{where}: tune.closed_loop.free: unknown {planner} parameter "
+                            f"'{unknown[0]}' (tunable: {', '.join(space.names)})")
+        if self.closed_loop.free is not None and not self.closed_loop.free:
+            raise VagnError(f"{where}: tune.closed_loop.free must name at least one parameter "
+                            "(or be null)")
 
 
 @dataclass(frozen=True)

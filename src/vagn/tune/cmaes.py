@@ -100,6 +100,27 @@ def context_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, index]).generate_state(1)[0] % (2**31 - 1)) + 1
 
 
+def new_strategy(x0: np.ndarray, sigma0: float, lower: np.ndarray, upper: np.ndarray,
+                 integers: list[int], popsize: int, seed: int, maxfevals: int) -> Any:
+    """A pycma optimizer in the boxes, with `CMA_stds` the boxes' widths (so `sigma0` is a
+    fraction of each box), the integer parameters declared, seeded; numpy's global state is
+    seeded too (cma's integer handling draws from it)."""
+    import cma
+
+    opts: dict[str, Any] = {
+        "bounds": [np.asarray(lower).tolist(), np.asarray(upper).tolist()],
+        "CMA_stds": np.maximum(np.asarray(upper) - np.asarray(lower), 1e-12).tolist(),
+        "popsize": popsize, "seed": seed, "maxfevals": maxfevals,
+        "verbose": -9, "verb_log": 0, "verb_disp": 0,
+    }
+    if integers:
+        opts["integer_variables"] = list(integers)
+    np.random.seed(seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return cma.CMAEvolutionStrategy(np.asarray(x0, dtype=np.float64).tolist(), sigma0, opts)
+
+
 def run_cmaes(
     objective: ContextObjective,
     *,
@@ -112,8 +133,6 @@ def run_cmaes(
     fingerprint: str = "",
     progress: Progress | None = None,
 ) -> ContextFit:
-    import cma
-
     state = _load(checkpoint, fingerprint) if (resume and checkpoint is not None) else None
     if state is not None and state.get("done"):
         fit: ContextFit = state["fit"]
@@ -122,7 +141,6 @@ def run_cmaes(
         return fit
     started = time.perf_counter()
     lower, upper = objective.lower, objective.upper
-    width = np.maximum(upper - lower, 1e-12)
 
     bound = objective.sample_set_bound()
 
@@ -136,24 +154,11 @@ def run_cmaes(
         (sweeps + doublings); after cma stopped (IPOP) with a doubled population, after a
         scheduled sweep with half the step (unless a screened sample set is held fixed)."""
         keep = kept(fixed)
-        opts: dict[str, Any] = {
-            "bounds": [lower[keep].tolist(), upper[keep].tolist()],
-            "CMA_stds": width[keep].tolist(),
-            "popsize": popsize * 2 ** min(doublings, 3),
-            "seed": seed + 7919 * (sweeps + doublings),
-            "maxfevals": budget,
-            "verbose": -9,
-            "verb_log": 0,
-            "verb_disp": 0,
-        }
         integers = [keep.index(j) for j in objective.integer_indices if j in keep]
-        if integers:
-            opts["integer_variables"] = integers
-        np.random.seed(opts["seed"])  # cma's integer handling draws from the global state
         step = sigma0 / 2 if local and not fixed else sigma0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return cma.CMAEvolutionStrategy(x0[keep].tolist(), step, opts)
+        return new_strategy(x0[keep], step, lower[keep], upper[keep], integers,
+                            popsize * 2 ** min(doublings, 3), seed + 7919 * (sweeps + doublings),
+                            budget)
 
     def full(population: np.ndarray, fixed: dict[int, float]) -> np.ndarray:
         """Candidates in all free parameters, the fixed ones filled in."""

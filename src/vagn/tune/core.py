@@ -11,6 +11,7 @@ share of the cores for the compiled replay. Checkpoints live in
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import multiprocessing as mp
@@ -20,7 +21,7 @@ import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from vagn.segment.segments import Segmentation
 from vagn.tune.cmaes import ContextFit, context_seed, run_cmaes
 from vagn.tune.library import ContextEntry, Library
 from vagn.tune.objective import ContextObjective
+
+if TYPE_CHECKING:
+    from vagn.tune.refine import RefineFit
 
 Progress = Callable[[str, int, int, float], None]  # context, evaluations, budget, best loss
 
@@ -54,6 +58,40 @@ class TuneResult:
                          self.times_s.get(name, 0.0), e.fallback))
         return rows
 
+    def whole_demo_lines(self) -> list[str]:
+        """The whole demo driven with the Eq. 1 and the refined sets, a line each."""
+        whole = self.library.meta.get("closed_loop", {}).get("whole_demo", {})
+        lines = []
+        for name in ("eq1", "refined"):
+            d = whole.get(name)
+            if d is None:
+                continue
+            hd = d.get("hausdorff_m")
+            lines.append(f"whole demo, {name} sets (lag {whole['lag_s']:g} s): {d['outcome']} "
+                         f"in {d['duration_s']:.1f} s, Hausdorff "
+                         f"{'-' if hd is None else f'{hd:.2f}'} m")
+        return lines
+
+    def closed_loop_table(self) -> list[tuple[str, int, int, str, str, str]]:
+        """Per refined context: name, starts, held out, training and held-out losses (Eq. 1's
+        set → the chosen one), which set was chosen; [] when the library was not refined."""
+        rows = []
+        for name, e in self.library.contexts.items():
+            r = e.fit.get("closed_loop")
+            if r is None:
+                continue
+            if r.get("fallback"):
+                rows.append((name, 0, 0, "-", "-", "Eq. 1 (no start)"))
+                continue
+
+            def pair(kind: str, r: dict[str, Any] = r) -> str:
+                a, b = r.get(f"{kind}_eq1"), r.get(f"{kind}_refined")
+                return "-" if a is None or b is None else f"{a['loss']:.4f} → {b['loss']:.4f}"
+
+            rows.append((name, int(r["starts"]), int(r["held_out"]), pair("train"),
+                         pair("holdout"), str(r["chosen"])))
+        return rows
+
 
 # The replay steps and settings of this process's contexts (a worker's, or the parent's).
 _SHARED: dict[str, Any] = {}
@@ -62,7 +100,15 @@ _SHARED: dict[str, Any] = {}
 def _share(shared: dict[str, Any]) -> None:
     _SHARED.clear()
     _SHARED.update(shared)
-    _SHARED["steps"] = build_steps(Demo.load(shared["demo_dir"]), shared["config"])
+    if shared.get("mode", "eq1") == "eq1":
+        _SHARED["steps"] = build_steps(Demo.load(shared["demo_dir"]), shared["config"])
+        return
+    from vagn.sim.rebuilt import RebuiltWorld
+    from vagn.tune.closed_loop import ClosedLoopProblem
+
+    world = RebuiltWorld.open(shared["demo_dir"], shared["config"], shared["world_dir"])
+    _SHARED["problem"] = ClosedLoopProblem(world, shared["config"], shared["space"],
+                                           shared["fixed"])
 
 
 def tune(
@@ -76,9 +122,15 @@ def tune(
     budget: int | None = None,
     resume: bool = False,
     progress: Progress | None = None,
+    closed_loop: bool | None = None,
+    eq1_out: Path | None = None,
 ) -> TuneResult:
-    """Tune every context of the demo and write the library to `out` (see the module doc)."""
+    """Tune every context of the demo and write the library to `out` (see the module doc).
+    `closed_loop` (None: `tune.closed_loop.enabled`) then refines each context's set in the
+    world rebuilt from the demo (`vagn.tune.closed_loop`); `eq1_out` also writes the Eq. 1
+    library there (the library `closed_loop` off gives, byte for byte)."""
     tc = config.tune
+    refining = tc.closed_loop.enabled if closed_loop is None else bool(closed_loop)
     budget = tc.budget if budget is None else budget
     if budget < 1:
         raise VagnError("--budget must be at least 1 evaluation")
@@ -142,10 +194,133 @@ def tune(
               "loss": "mean over the context's steps of sqrt(weight_v dv^2 + weight_w dw^2)",
               "cost_scaling_factor": config.local_costmap.cost_scaling_factor},
     )
+    times = {name: fit.time_s for name, fit in fits.items()}
+    if refining:
+        if eq1_out is not None:
+            eq1_out.parent.mkdir(parents=True, exist_ok=True)
+            library.write(eq1_out)
+        library, refine_times = _refine_all(library, shared, workers, progress, segmentation,
+                                            labels)
+        times = {n: times.get(n, 0.0) + refine_times.get(n, 0.0) for n in library.contexts}
     out.parent.mkdir(parents=True, exist_ok=True)
     library.write(out)
     shutil.rmtree(checkpoints, ignore_errors=True)
-    return TuneResult(library, out, {name: fit.time_s for name, fit in fits.items()})
+    return TuneResult(library, out, times)
+
+
+def refine_library(demo_dir: Path, eq1_library: Path, out: Path, config: Config, *,
+                   segments: Path | None = None, workers: int = 1, seed: int = 0,
+                   resume: bool = False, progress: Progress | None = None) -> TuneResult:
+    """The closed-loop refinement alone, from an Eq. 1 library `vagn tune` wrote for this demo
+    with the same config and seed: what `tune(..., closed_loop=True)` writes after its Eq. 1
+    search (the library's `meta.seed` must be `seed`)."""
+    library = Library.load(eq1_library)
+    if library.meta.get("seed") != seed:
+        raise VagnError(f"{eq1_library}: tuned with seed {library.meta.get('seed')}, not {seed}")
+    demo = Demo.load(demo_dir)
+    seg_path = segments if segments is not None else Path(demo_dir) / "segments.yaml"
+    segmentation = Segmentation.load(seg_path)
+    labels = segmentation.labels(np.asarray(demo.stamp_ns), where=str(seg_path))
+    space = space_for(config.planner.name).with_bounds(dict(config.tune.bounds),
+                                                       dict(config.tune.start))
+    checkpoints = Path(str(out) + ".checkpoint")
+    if checkpoints.exists() and not resume:
+        shutil.rmtree(checkpoints)
+    checkpoints.mkdir(parents=True, exist_ok=True)
+    shared = dict(
+        demo_dir=Path(demo_dir), labels=labels, space=space,
+        fixed=dict(config.planner.fixed(config.robot)), config=config, seed=seed,
+        checkpoints=checkpoints, resume=resume,
+        fingerprint=_fingerprint(demo, labels, segmentation, config, seed,
+                                 int(library.meta.get("budget", 0))),
+    )
+    refined, times = _refine_all(library, shared, workers, progress, segmentation, labels)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    refined.write(out)
+    shutil.rmtree(checkpoints, ignore_errors=True)
+    return TuneResult(refined, out, times)
+
+
+def _refine_all(library: Library, shared: dict[str, Any], workers: int,
+                progress: Progress | None, segmentation: Segmentation,
+                labels: np.ndarray) -> tuple[Library, dict[str, float]]:
+    """Each tuned context's Eq. 1 set refined in closed loop (`vagn.tune.refine`)."""
+    from vagn.sim.rebuilt import WorldMap, build_world, demo_sha256, world_dir_of
+
+    config: Config = shared["config"]
+    cl = config.tune.closed_loop
+    demo_dir = Path(shared["demo_dir"])
+    world_dir = world_dir_of(demo_dir)
+    demo = Demo.load(demo_dir)
+    if (world_dir / "manifest.json").is_file():
+        world = WorldMap.load(world_dir)
+        world.check_demo(demo)
+    else:  # the demo's world is one of its artifacts: written once, beside its other files
+        world = build_world(demo, config)
+        world.save(world_dir, trajectory_xy=np.asarray(demo.pose)[:, :2])
+    eq1 = {name: dict(e.parameters) for name, e in library.contexts.items() if not e.fallback}
+    refine_shared = {
+        **shared, "mode": "closed_loop", "world_dir": world_dir, "eq1": eq1,
+        "budget": cl.budget,
+        "fingerprint": hashlib.sha256(json.dumps([
+            shared["fingerprint"], config.to_dict()["tune"]["closed_loop"],
+            config.to_dict()["move_base"], config.to_dict()["world"], demo_sha256(demo),
+            eq1], sort_keys=True, default=str).encode()).hexdigest(),
+    }
+    # the longest contexts first, so that the workers finish together (results do not depend
+    # on the order)
+    counts = np.bincount(labels, minlength=len(segmentation.contexts))
+    jobs = sorted(((k, name) for k, name in enumerate(segmentation.contexts) if name in eq1),
+                  key=lambda job: -int(counts[job[0]]))
+    try:
+        tagged = None if progress is None else (
+            lambda name, done, total, best: progress(f"{name} closed loop", done, total, best))
+        fits = _run_all(jobs, workers, tagged, cl.budget, refine_shared)
+    finally:
+        _SHARED.clear()
+    contexts = dict(library.contexts)
+    times: dict[str, float] = {}
+    for name, fit in fits.items():
+        entry = contexts[name]
+        if fit is None:  # no start in the context: its Eq. 1 set, flagged
+            record: dict[str, Any] = {"fallback": True, "starts": 0,
+                                      "why": "no start: no segment of the context is "
+                                             f"{cl.min_start_s:g} s long",
+                                      "eq1_parameters": dict(entry.parameters)}
+            contexts[name] = ContextEntry(entry.parameters, {**entry.fit, "closed_loop": record})
+            continue
+        times[name] = fit.time_s
+        contexts[name] = ContextEntry(fit.values, {**entry.fit, "closed_loop": {
+            "fallback": False, **fit.record(eq1[name])}}, entry.fallback)
+    refined = dataclasses.replace(library, contexts=contexts)
+    meta = {**library.meta, "closed_loop": {
+        **config.to_dict()["tune"]["closed_loop"],
+        "objective": "vagn.tune.closed_loop (README: closed-loop refinement)",
+        "world": {"sha256": demo_sha256(demo), "frame": world.manifest["frame"],
+                  "plan": world.plan_source},
+        "whole_demo": _whole_demo(world, demo, config, labels, segmentation,
+                                  {"eq1": library, "refined": refined})}}
+    return dataclasses.replace(refined, meta=meta), times
+
+
+def _whole_demo(world: Any, demo: Demo, config: Config, labels: np.ndarray,
+                segmentation: Segmentation, libraries: dict[str, Library]) -> dict[str, Any]:
+    """Each library's sets driving the whole demo in its rebuilt world, switched as the
+    robot would switch them (`vagn.tune.whole_demo`): where one context's set leaves the
+    robot for the next."""
+    from vagn.sim.rebuilt import RebuiltWorld
+    from vagn.tune.whole_demo import drive_whole_demo, policy_lag_s
+
+    rebuilt = RebuiltWorld(world, demo, config)
+    lag = policy_lag_s(config)
+    out: dict[str, Any] = {"lag_s": lag}
+    for name, lib in libraries.items():
+        sets = {n: dict(e.parameters) for n, e in lib.contexts.items() if not e.fallback}
+        d = drive_whole_demo(rebuilt, labels, tuple(segmentation.contexts), sets, config,
+                             lag_s=lag, planner=lib.planner, fixed=lib.fixed).to_dict()
+        d.pop("switches")  # the time line of switches: long, and the boundaries say it
+        out[name] = d
+    return out
 
 
 def _start_vector(space: ParameterSpace) -> np.ndarray:
@@ -200,20 +375,49 @@ def _worker_init(threads: int, progress_queue: Any, shared: dict[str, Any]) -> N
     _share(shared)
 
 
-def _worker(job: tuple[int, str]) -> tuple[str, ContextFit]:
+def _refine_one(index: int, name: str,
+                report: Callable[[int, float], None] | None) -> RefineFit | None:
+    """Context `index`'s Eq. 1 set refined in closed loop; None when it has no start."""
+    from vagn.tune.closed_loop import ClosedLoopObjective
+    from vagn.tune.refine import refine
+
+    s = _SHARED
+    config: Config = s["config"]
+    cl = config.tune.closed_loop
+    problem = s["problem"]
+    seed = context_seed(s["seed"], index)
+    starts = problem.starts(s["labels"], index, seed)
+    if not starts:
+        return None
+    objective = ClosedLoopObjective(problem, s["space"],
+                                    config.tune.closed_loop_free(s["space"].planner),
+                                    tuple(starts), s["eq1"][name])
+    return refine(objective, budget=cl.budget, popsize=cl.popsize, sigma0=cl.sigma0,
+                  seed=seed, finalists=cl.finalists,
+                  checkpoint=s["checkpoints"] / f"{name}.closed_loop.pkl", resume=s["resume"],
+                  fingerprint=s["fingerprint"], progress=report)
+
+
+def _run_one(index: int, name: str, report: Callable[[int, float], None] | None) -> Any:
+    if _SHARED.get("mode", "eq1") == "eq1":
+        return _tune_one(index, name, report)
+    return _refine_one(index, name, report)
+
+
+def _worker(job: tuple[int, str]) -> tuple[str, Any]:
     index, name = job
 
     def report(evaluations: int, best: float) -> None:
         _QUEUE.put((name, evaluations, best))
 
-    return name, _tune_one(index, name, report)
+    return name, _run_one(index, name, report)
 
 
 def _run_all(
     jobs: list[tuple[int, str]], workers: int, progress: Progress | None, budget: int,
     shared: dict[str, Any],
-) -> dict[str, ContextFit]:
-    fits: dict[str, ContextFit] = {}
+) -> dict[str, Any]:
+    fits: dict[str, Any] = {}
     if workers == 1 or len(jobs) <= 1:
         _share(shared)
         for index, name in jobs:
@@ -221,7 +425,7 @@ def _run_all(
                 if progress is not None:
                     progress(name, evaluations, budget, best)
 
-            fits[name] = _tune_one(index, name, report)
+            fits[name] = _run_one(index, name, report)
         return fits
     ctx = mp.get_context("spawn")
     workers = min(workers, len(jobs))

@@ -10,7 +10,7 @@ contexts of different lengths read alike; it has the same optimum.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,33 +24,27 @@ from vagn.tune.sample_sets import SampleSetBound, bound_for
 PENALTY = 1e6
 
 
-@dataclass
-class ContextObjective:
-    steps: Sequence[ReplayStep]
-    space: ParameterSpace  #: with the configured boxes and starts
-    free: tuple[str, ...]  #: the names CMA-ES moves, in vector order
-    fixed: dict[str, Any]  #: the planner's non-tuned parameters
-    cost_scaling_factor: float
-    weight_v: float
-    weight_w: float
+class FreeVector:
+    """A search vector of the *free* parameters (in `free`'s order, ROS units) in a parameter
+    space; the others stay at `base_values()` (the space's start unless a subclass says)."""
 
-    def __post_init__(self) -> None:
-        self.demo = np.asarray([s.command for s in self.steps], dtype=np.float64).reshape(-1, 2)
-        self.index = [self.space.names.index(n) for n in self.free]
+    space: ParameterSpace
+    free: tuple[str, ...]
 
     @property
-    def start_values(self) -> dict[str, float]:
-        """Every parameter of the space at its start (the free ones' vector is `start`)."""
+    def index(self) -> list[int]:
+        return [self.space.names.index(n) for n in self.free]
+
+    def base_values(self) -> dict[str, float]:
         return {n: float(self.space.start[n]) for n in self.space.names}
 
-    def sample_set_bound(self) -> SampleSetBound | None:
-        """The loss's lower bound over sample sets (`vagn.tune.sample_sets`), when it applies."""
-        return bound_for(self.steps, self.space.planner, self.fixed, self.weight_v,
-                         self.weight_w)
+    def vector(self, values: Mapping[str, float | int]) -> np.ndarray:
+        """The free parameters' vector of a set of values."""
+        return np.asarray([float(values[n]) for n in self.free], dtype=np.float64)
 
     @property
     def start(self) -> np.ndarray:
-        return np.asarray([self.space.start[n] for n in self.free], dtype=np.float64)
+        return self.vector(self.base_values())
 
     @property
     def lower(self) -> np.ndarray:
@@ -67,9 +61,34 @@ class ContextObjective:
 
     def values(self, x: np.ndarray) -> dict[str, float | int]:
         """All of the space's parameters for a vector of the free ones (rounded, clipped)."""
-        full = np.asarray([self.space.start[n] for n in self.space.names], dtype=np.float64)
+        base = self.base_values()
+        full = np.asarray([base[n] for n in self.space.names], dtype=np.float64)
         full[self.index] = x
         return self.space.to_values(full)
+
+
+@dataclass
+class ContextObjective(FreeVector):
+    steps: Sequence[ReplayStep]
+    space: ParameterSpace  #: with the configured boxes and starts
+    free: tuple[str, ...]  #: the names CMA-ES moves, in vector order
+    fixed: dict[str, Any]  #: the planner's non-tuned parameters
+    cost_scaling_factor: float
+    weight_v: float
+    weight_w: float
+
+    def __post_init__(self) -> None:
+        self.demo = np.asarray([s.command for s in self.steps], dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def start_values(self) -> dict[str, float]:
+        """Every parameter of the space at its start (the free ones' vector is `start`)."""
+        return {n: float(self.space.start[n]) for n in self.space.names}
+
+    def sample_set_bound(self) -> SampleSetBound | None:
+        """The loss's lower bound over sample sets (`vagn.tune.sample_sets`), when it applies."""
+        return bound_for(self.steps, self.space.planner, self.fixed, self.weight_v,
+                         self.weight_w)
 
     def commands(self, population: np.ndarray) -> np.ndarray:
         """The replayed commands, P×N×3 (vx, vy, ω)."""
