@@ -7,6 +7,8 @@ workers: 2
 budget: null                       # tuning: evaluations per context (null: the config's, 1000)
 epochs: null                       # training (null: the config's)
 trials: 10                         # closed-loop trials per method
+closed_loop: true                  # tune: refine each set in the demo's rebuilt world
+full: false                        # true: also VAGN-V-eq1 (a second Eq. 1 bundle)
 generalisation:                    # the same artifacts on the second course (its own table)
   course: courses/l_course.yaml
   trials: 10

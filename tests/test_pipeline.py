@@ -25,6 +25,7 @@ def _setup(tmp: Path, seed: int = 0) -> Path:
     course.write_text(yaml.safe_dump(straight_course_dict(length_m=10.0)))
     config = yaml.safe_load((ROOT / "configs" / "jackal.yaml").read_text())
     config["tune"].update({"popsize": 6, "min_steps": 10})
+    config["tune"]["closed_loop"].update({"budget": 12, "popsize": 6, "finalists": 2})
     config["context"].update({"guard_steps": 2, "patience": 3})
     # the odometry drifts as by default, but the localiser's map→odom is exact: the report's
     # demonstration row is then the demonstrator's own clearance, which the test checks to
@@ -58,7 +59,7 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     assert doc["course"] == "straight" and doc["trials"] == 2
     methods = doc["methods"]
     assert set(methods) == {"DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG",
-                            "single-theta", "VAGN-oracle"}
+                            "single-theta", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1"}
     for name, m in methods.items():
         assert 0.0 <= m["success_rate"] <= 1.0, name
         if m["n_success"]:
@@ -80,12 +81,14 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     assert shown["GH"] == pytest.approx(demonstrator.clearance_m["hostile"], abs=0.05)
     assert shown["CN"] == pytest.approx(demonstrator.clearance_m["nonhostile"], abs=0.05)
     # move_base with the default set gets through this easy course, and so does every VAGN row.
-    for name in ("DWA", "VAGN-V", "VAGN-VG", "VAGN-oracle"):
+    for name in ("DWA", "VAGN-V", "VAGN-VG", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1"):
         assert methods[name]["success_rate"] == 1.0, name
     # The demonstrator drives open grass at 0.6 m/s and open cement at 1.4 m/s, above the
     # default set's max_vel_x (0.5); on open ground the planner drives at max_vel_x, so tuning
     # raises it there, more on the cement.
-    library = Library.load(result.out / "library.yaml")
+    refined = Library.load(result.out / "library.yaml")  # the refinement records both fits
+    assert all("closed_loop" in e.fit for e in refined.contexts.values())
+    library = Library.load(result.out / "library_eq1.yaml")
     default_v = library.default["max_vel_x"]
     tuned_v = {c: library.contexts[c].parameters["max_vel_x"] for c in ("GO", "CO")}
     assert default_v < tuned_v["GO"] < tuned_v["CO"], (default_v, tuned_v)

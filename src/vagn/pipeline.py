@@ -25,6 +25,13 @@ The pipeline file (every key optional; unknown keys are errors)::
     epochs: null                       # training (null: the config's)
     trials: 10
     generalisation: {course: configs/courses/l_course.yaml, trials: 10}   # or null
+    closed_loop: true                  # tune: refine the sets in closed loop (false: Eq. 1)
+    full: false                        # evaluate VAGN-V-eq1 too (a second Eq. 1 bundle)
+
+With `closed_loop`, tune writes the refined `library.yaml` and the Eq. 1 `library_eq1.yaml`;
+export makes the Eq. 1 VG bundle (`bundle-eq1`) beside the refined ones; the evaluation adds
+the rows VAGN-VG-eq1 and VAGN-oracle-eq1 (and, `full`, VAGN-V-eq1 from `bundle-v-eq1`).
+single-θ stays the Eq. 1 set over the whole demonstration, as the paper's baseline.
 """
 
 from __future__ import annotations
@@ -66,6 +73,8 @@ class PipelineConfig:
     epochs: int | None = None
     trials: int = 10
     generalisation: Generalisation | None = field(default_factory=Generalisation)
+    closed_loop: bool = True
+    full: bool = False
     base: Path = Path(".")  #: relative paths are relative to the pipeline file's directory
 
     @classmethod
@@ -86,6 +95,9 @@ class PipelineConfig:
             cfg = cls(**data, generalisation=gen, base=Path(path).resolve().parent)
         except TypeError as err:
             raise VagnError(f"{path}: {err}") from None
+        for name in ("closed_loop", "full"):
+            if not isinstance(getattr(cfg, name), bool):
+                raise VagnError(f"{path}: {name} must be true or false")
         for name in ("seed", "workers", "trials"):
             if not isinstance(getattr(cfg, name), int) or getattr(cfg, name) < (name != "seed"):
                 raise VagnError(f"{path}: {name} must be a whole number ≥ 1 (seed ≥ 0)")
@@ -212,17 +224,20 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
 
     library, single, single_segments = (out / "library.yaml", out / "library_single.yaml",
                                         out / "single_segments.yaml")
+    library_eq1 = out / "library_eq1.yaml"
+    libraries = [library, single] + ([library_eq1] if p.closed_loop else [])
 
     def tune() -> None:
         from vagn.tune.core import tune as run
 
-        run(demo, library, config, workers=p.workers, seed=p.seed, budget=p.budget)
+        run(demo, library, config, workers=p.workers, seed=p.seed, budget=p.budget,
+            closed_loop=p.closed_loop, eq1_out=library_eq1 if p.closed_loop else None)
         _single_context_segments(demo, single_segments)
         run(demo, single, config, segments=single_segments, workers=p.workers, seed=p.seed,
-            budget=p.budget)
+            budget=p.budget, closed_loop=False)
 
-    stages.run("tune", _digest("tune", cfg_key, p.seed, p.budget, demo / "manifest.json",
-                               demo / "segments.yaml"), [library, single], tune)
+    stages.run("tune", _digest("tune", cfg_key, p.seed, p.budget, p.closed_loop,
+                               demo / "manifest.json", demo / "segments.yaml"), libraries, tune)
 
     models = {m: out / f"model_{m}.pt" for m in ("v", "vg")}
 
@@ -236,15 +251,25 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
                                 demo / "segments.yaml"), list(models.values()), train)
 
     bundles = {"vg": out / "bundle", "v": out / "bundle-v"}
+    # (modality, library) of each bundle
+    made = {"vg": ("vg", library), "v": ("v", library)}
+    if p.closed_loop:
+        bundles["vg-eq1"] = out / "bundle-eq1"
+        made["vg-eq1"] = ("vg", library_eq1)
+        if p.full:
+            bundles["v-eq1"] = out / "bundle-v-eq1"
+            made["v-eq1"] = ("v", library_eq1)
 
     def export() -> None:
         from vagn.runtime.bundle import export_bundle
 
-        for modality, path in bundles.items():
-            export_bundle(library, models[modality], path, config, force=True)
+        for key, path in bundles.items():
+            modality, lib = made[key]
+            export_bundle(lib, models[modality], path, config, force=True)
 
-    stages.run("export", _digest("export", cfg_key, library, *models.values(),
-                                 *(m.with_suffix(".onnx") for m in models.values())),
+    stages.run("export", _digest("export", cfg_key, *libraries, *models.values(),
+                                 *(m.with_suffix(".onnx") for m in models.values()),
+                                 sorted(bundles)),
                [b / "manifest.json" for b in bundles.values()], export)
 
     report = out / "report"
@@ -263,7 +288,8 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
             run(demo, where, config, bundle_v=bundles["v"], bundle_vg=bundles["vg"],
                 single_theta=single, course=c, trials=n, seed=p.seed, workers=p.workers,
                 baselines_dir=out / "baselines", e2e_epochs=p.epochs,
-                demonstrator_seed=demonstrator_seed)
+                demonstrator_seed=demonstrator_seed, bundle_vg_eq1=bundles.get("vg-eq1"),
+                bundle_v_eq1=bundles.get("v-eq1"))
 
     stages.run("evaluate", _digest("evaluate", cfg_key, p.seed, p.trials, p.epochs,
                                    str(p.generalisation), course, demo / "manifest.json",

@@ -108,3 +108,25 @@ def test_the_evaluation_on_the_demos_own_course(small_demo: Path, tmp_path: Path
     assert doc["methods"]["DWA"]["success_rate"] == 1.0  # an easy straight course
     assert set(doc["methods"]["DWA"]["min_dist_m"]) == {"GH", "CN"}
     assert doc["methods"]["DWA"]["hostile_minus_nonhostile_m"] is not None
+
+
+# ---------------------------------------------------------------------------------- methods
+def test_the_eq1_rows_come_with_their_bundles(tmp_path: Path) -> None:
+    from vagn.eval.core import default_methods
+    from vagn.eval.methods import METHODS
+
+    assert default_methods() == METHODS
+    assert default_methods(bundle_vg_eq1=tmp_path) == METHODS + ("VAGN-VG-eq1",
+                                                                 "VAGN-oracle-eq1")
+    assert default_methods(tmp_path, tmp_path)[-3:] == ("VAGN-V-eq1", "VAGN-VG-eq1",
+                                                        "VAGN-oracle-eq1")
+
+
+@pytest.mark.parametrize("method, flag", [("VAGN-VG-eq1", "--bundle-vg-eq1"),
+                                          ("VAGN-oracle-eq1", "--bundle-vg-eq1")])
+def test_an_eq1_row_without_its_bundle_is_refused(small_demo: Path, tmp_path: Path,
+                                                  method: str, flag: str) -> None:
+    with pytest.raises(VagnError, match=flag):
+        evaluate(small_demo, tmp_path / "report", Config(), bundle_v=None, bundle_vg=None,
+                 single_theta=None, course=_straight(tmp_path), trials=1, methods=(method,))
+    assert not (tmp_path / "report").exists()

@@ -89,20 +89,24 @@ def _check_demonstration_seed(seed: int | None, what: str) -> None:
 def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None,
              bundle_vg: Path | None, single_theta: Path | None, course: Path | None = None,
              trials: int = 10, seed: int = 0, workers: int = 1,
-             methods: Sequence[str] = m.METHODS, baselines_dir: Path | None = None,
+             methods: Sequence[str] | None = None, baselines_dir: Path | None = None,
              e2e_epochs: int | None = None, progress: Progress | None = None,
-             demonstrator_seed: int | None = None) -> EvaluationResult:
+             demonstrator_seed: int | None = None, bundle_v_eq1: Path | None = None,
+             bundle_vg_eq1: Path | None = None) -> EvaluationResult:
     """Run `trials` trials of every method in `methods` and write the report into `out`.
 
     The demonstration compared against is the demo, which must have been recorded on `course`
     (None: the demo's recorded course, found among the built-in ones), or, with
     `demonstrator_seed`, the simulator's demonstrator on `course` (another course than the
     demo's: generalisation; or any course for a real robot's demo, where `course` is then
-    required): `vagn.eval.provenance.evaluation_course`."""
+    required): `vagn.eval.provenance.evaluation_course`. `methods` None: the eight of
+    `METHODS`, and the Eq. 1 rows (`EQ1_METHODS`) whose bundles `bundle_*_eq1` are given."""
     started = time.perf_counter()
-    unknown = [x for x in methods if x not in m.METHODS]
+    if methods is None:
+        methods = default_methods(bundle_v_eq1, bundle_vg_eq1)
+    unknown = [x for x in methods if x not in m.ALL_METHODS]
     if unknown:
-        raise VagnError(f"unknown method '{unknown[0]}' (known: {', '.join(m.METHODS)})")
+        raise VagnError(f"unknown method '{unknown[0]}' (known: {', '.join(m.ALL_METHODS)})")
     if trials < 1 or workers < 1:
         raise VagnError("--trials and --workers must be ≥ 1")
     _check_demonstration_seed(demonstrator_seed, "--demonstrator-seed")
@@ -117,7 +121,9 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
     # trial_from_demo's placement holds there, and only there
     demonstration = (trial_from_demo(demo, the_course) if demonstrator_seed is None
                      else demonstration_trial(the_course, config, demonstrator_seed))
-    controllers = _controllers(methods, config, the_course, demo_dir, bundle_v, bundle_vg,
+    controllers = _controllers(methods, config, the_course, demo_dir,
+                               {"VAGN-V": bundle_v, "VAGN-VG": bundle_vg,
+                                "VAGN-V-eq1": bundle_v_eq1, "VAGN-VG-eq1": bundle_vg_eq1},
                                single_theta, baselines_dir or out.parent / "baselines", seed,
                                e2e_epochs)
     limit = default_time_limit_s(demonstration)
@@ -152,30 +158,44 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
     return result
 
 
+def default_methods(bundle_v_eq1: Path | None = None,
+                    bundle_vg_eq1: Path | None = None) -> tuple[str, ...]:
+    """The eight methods, and the Eq. 1 rows of the Eq. 1 bundles given."""
+    extra = []
+    if bundle_v_eq1 is not None:
+        extra.append("VAGN-V-eq1")
+    if bundle_vg_eq1 is not None:
+        extra.append("VAGN-VG-eq1")
+    if extra:
+        extra.append("VAGN-oracle-eq1")
+    return m.METHODS + tuple(extra)
+
+
 def _controllers(methods: Sequence[str], config: Config, course: Course, demo_dir: Path,
-                 bundle_v: Path | None, bundle_vg: Path | None, single_theta: Path | None,
+                 bundle_paths: dict[str, Path | None], single_theta: Path | None,
                  baselines_dir: Path, seed: int, e2e_epochs: int | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    bundles = {}
-    for name, path in (("VAGN-V", bundle_v), ("VAGN-VG", bundle_vg)):
-        if path is not None:
-            bundles[name] = load_bundle(path)
+    bundles = {name: load_bundle(path) for name, path in bundle_paths.items()
+               if path is not None}
     for name in methods:
         if name == "DWA":
             out[name] = m.dwa(config)
         elif name in E2E_METHODS:
             out[name] = m.EndToEndController(
                 _baseline(name, demo_dir, config, baselines_dir, seed, e2e_epochs), config)
-        elif name in ("VAGN-V", "VAGN-VG"):
+        elif name in bundle_paths:
             if name not in bundles:
-                raise VagnError(f"{name} needs its bundle (--bundle-{name[5:].lower()})")
+                flag = name[5:].lower()
+                raise VagnError(f"{name} needs its bundle (--bundle-{flag})")
             b = bundles[name]
             out[name] = m.vagn_controller(config, b, b.model_file(), name)
-        elif name == "VAGN-oracle":
-            either = bundles.get("VAGN-VG") or bundles.get("VAGN-V")
+        elif name in ("VAGN-oracle", "VAGN-oracle-eq1"):
+            tail = name[len("VAGN-oracle"):]
+            either = bundles.get(f"VAGN-VG{tail}") or bundles.get(f"VAGN-V{tail}")
             if either is None:
-                raise VagnError("VAGN-oracle needs a bundle (its library)")
-            out[name] = m.oracle(config, either, course)
+                raise VagnError(f"{name} needs a bundle (its library): --bundle-vg{tail} or "
+                                f"--bundle-v{tail}")
+            out[name] = m.oracle(config, either, course, name=name)
         elif name == "single-theta":
             if single_theta is None:
                 raise VagnError("single-theta needs its library (--single-theta)")

@@ -8,6 +8,8 @@ diagnostic rows):
 | VAGN-V/VG    | the planner with the bundle's sets, switched by the bundle's V / VG predictor |
 | single-theta | the planner with one set tuned on the whole demonstration (APPLD's baseline) |
 | VAGN-oracle  | the planner with the bundle's sets, switched by the ground-truth context      |
+| …-eq1        | VAGN-V, VAGN-VG, VAGN-oracle with the Eq. 1 library's bundle (before the      |
+|              | closed-loop refinement, `vagn.tune.refine`): the same predictor, other sets   |
 
 The VAGN methods are driven from the exported bundle (`vagn.runtime.bundle`) through the same
 runtime predictor and policy the robot's node runs (`vagn.runtime.predictor`), at the
@@ -39,6 +41,9 @@ from vagn.sim.world import Observation
 
 METHODS = ("DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG", "single-theta",
            "VAGN-oracle")
+#: the VAGN rows with the Eq. 1 library, beside the refined one's (`--bundle-vg-eq1`, ...)
+EQ1_METHODS = ("VAGN-V-eq1", "VAGN-VG-eq1", "VAGN-oracle-eq1")
+ALL_METHODS = METHODS + EQ1_METHODS
 
 
 class PredictorChoice:
@@ -124,10 +129,11 @@ def vagn_controller(config: Config, bundle: Bundle, model_file: Path, name: str)
                              choose_rate_hz=s.rate_hz, needs_images=True, name=name)
 
 
-def oracle(config: Config, bundle: Bundle, course: Course) -> PlannerController:
+def oracle(config: Config, bundle: Bundle, course: Course,
+           name: str = "VAGN-oracle") -> PlannerController:
     probe = PlannerController(config)
     return oracle_controller(config, bundle_sets(bundle, tuple(probe.space.names)), course,
-                             name="VAGN-oracle")
+                             name=name)
 
 
 def dwa(config: Config) -> PlannerController:
