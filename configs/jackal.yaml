@@ -218,6 +218,9 @@ tune:                              # CMA-ES per context (Eq. 1)
     stall_timeout_s: 1.5           # a rollout that moved < 5 cm this long ends (stalled)
     clearance_cap_m: 1.0           # clearances compared up to this
     scan_noise_std_m: 0.0          # range noise on the rebuilt world's scans
+    perturbations: 1               # states per start: the demonstrated one and moved ones ...
+    perturb_xy_m: 0.05             # ... by up to this per axis
+    perturb_yaw_rad: 0.05          # ... and this in heading (the same for every candidate)
     weights:                       # fixed before any result was reported
       path: 1.0                    # per m of mean path distance (both ways)
       speed: 1.0                   # per unit of sqrt(weight_v dv² + weight_w dω²)

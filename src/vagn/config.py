@@ -675,6 +675,12 @@ class ClosedLoopTuneConfig:
     stall_timeout_s: float = 1.5  #: a rollout that moved less than 5 cm for this long ends
     clearance_cap_m: float = 1.0  #: clearances are compared up to this (open space beyond)
     scan_noise_std_m: float = 0.0  #: range noise added to the rebuilt world's scans
+    #: each start driven from this many states: the demonstrated one and the others moved by
+    #: a draw of ±perturb_xy_m (each axis) and ±perturb_yaw_rad, the same for every candidate;
+    #: its loss their mean (1: the demonstrated state alone)
+    perturbations: int = 1
+    perturb_xy_m: float = 0.05
+    perturb_yaw_rad: float = 0.05
     weights: ClosedLoopWeights = field(default_factory=ClosedLoopWeights)
 
     def validate(self, where: str) -> None:
@@ -689,6 +695,9 @@ class ClosedLoopTuneConfig:
                 self.stall_timeout_s <= 0):
             raise VagnError(f"{w}: past_obstacle_s, time_slack_s and scan_noise_std_m must "
                             "be ≥ 0, stall_timeout_s > 0")
+        if self.perturbations < 1 or self.perturb_xy_m < 0 or self.perturb_yaw_rad < 0:
+            raise VagnError(f"{w}: perturbations ≥ 1, perturb_xy_m ≥ 0 and perturb_yaw_rad ≥ 0 "
+                            "are required")
         if self.holdout_every < 2 or self.finalists < 1:
             raise VagnError(f"{w}: holdout_every ≥ 2 and finalists ≥ 1 are required")
         self.weights.validate(where)

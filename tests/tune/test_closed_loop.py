@@ -5,6 +5,7 @@ whatever the workers, resumable, and exactly Eq. 1's with the refinement off."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -239,3 +240,28 @@ def test_cli_tune_closed_loop(demo_copy: Path, tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "closed loop" in r.stdout and (tmp_path / "eq1.yaml").is_file()
     assert "closed_loop" in (tmp_path / "lib.yaml").read_text()
+
+
+def test_perturbed_starts_are_the_same_for_every_candidate_and_share_the_weight(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    p = _Problem()
+    p.cfg = dataclasses.replace(p.cfg, perturbations=3, perturb_xy_m=0.05,
+                                perturb_yaw_rad=0.05)
+    start = Start(0, 40, 0, 41.0, False, seed=7)
+    poses = p.start_poses(start)
+    assert poses[0] is None and len(poses) == 3 and poses == p.start_poses(start)
+    for x, y, yaw in poses[1:]:  # type: ignore[misc]
+        assert abs(x - p.poses[0, 0]) <= 0.05 and abs(y - p.poses[0, 1]) <= 0.05
+        assert abs(yaw - p.poses[0, 2]) <= 0.05
+    assert p.start_poses(dataclasses.replace(start, seed=8))[1] != poses[1]
+    driven: list[object] = []
+
+    def rollout(controller: object, s: Start, pose: object = None) -> Rollout:
+        driven.append(pose)
+        return _rollout(p.poses[s.step:s.end_step + 1], 0.5)
+
+    monkeypatch.setattr(p, "controller", lambda values: None)
+    monkeypatch.setattr(p, "rollout", rollout)
+    score = score_candidate(p, {}, [start])
+    assert driven == poses and len(score.rollouts) == 3
+    assert score.loss == pytest.approx(np.mean([r.loss for r in score.rollouts]))

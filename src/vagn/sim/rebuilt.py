@@ -664,12 +664,14 @@ class Rollout:
 def drive(world: RebuiltWorld, controller: _Controller, seed: int = 0, *, step: int = 0,
           time_limit_s: float = 120.0, stall_timeout_s: float | None = None,
           stall_distance_m: float = 0.05,
-          until: Callable[[Observation], bool] | None = None) -> Rollout:
+          until: Callable[[Observation], bool] | None = None,
+          pose: tuple[float, float, float] | None = None) -> Rollout:
     """Drive `controller` (the evaluation's controller protocol: reset, command, optionally
-    attach and aborted) from demo step `step` until the goal, a collision, move_base's abort,
-    `until(observation)`, a stall (`stall_timeout_s` within `stall_distance_m`) or the time
-    limit — the loop of `vagn.eval.closed_loop.run_trial`, in a rebuilt world."""
-    obs = world.reset(seed, step=step)
+    attach and aborted) from demo step `step` (at `pose` instead of the step's, if given)
+    until the goal, a collision, move_base's abort, `until(observation)`, a stall
+    (`stall_timeout_s` within `stall_distance_m`) or the time limit — the loop of
+    `vagn.eval.closed_loop.run_trial`, in a rebuilt world."""
+    obs = world.reset(seed, step=step, pose=pose)
     attach = getattr(controller, "attach", None)
     if callable(attach):
         attach(world)

@@ -27,7 +27,9 @@ across the demonstrator's heading there, within 2 m of it), collides, move_base 
 stalls (`stall_timeout_s` within 5 cm: e.g. a start the demonstrator passed a bin closer
 than the planner's padded footprint allows, where the planner finds no valid trajectory). The scan noise
 (`scan_noise_std_m`) is drawn from the start's own seed: every candidate sees the same starts
-and the same noise.
+and the same noise. With `perturbations` > 1 a start is also driven from states moved by up to
+±`perturb_xy_m` and ±`perturb_yaw_rad` (drawn from its seed, the same for every candidate),
+its rollouts sharing its weight.
 
 **A rollout's loss** (D: the stretch's poses, R: the rollout's, both at the control rate; the
 progress of a sample is its arc length along D's polyline, `vagn.eval.metrics.path_progress_m`):
@@ -212,7 +214,21 @@ class ClosedLoopProblem:
                                  planner=self.space.planner, fixed=self.fixed,
                                  needs_images=False, name=SET)
 
-    def rollout(self, controller: PlannerController, start: Start) -> Rollout:
+    def start_poses(self, start: Start) -> list[tuple[float, float, float] | None]:
+        """The states a start is driven from: the demonstrated one (None), then
+        `perturbations` − 1 moved by uniform draws from the start's own seed."""
+        cfg = self.cfg
+        rng = np.random.default_rng(np.random.SeedSequence([start.seed, 1]))
+        x, y, yaw = (float(v) for v in self.poses[start.step])
+        out: list[tuple[float, float, float] | None] = [None]
+        for _ in range(cfg.perturbations - 1):
+            dx, dy = rng.uniform(-cfg.perturb_xy_m, cfg.perturb_xy_m, 2)
+            dyaw = rng.uniform(-cfg.perturb_yaw_rad, cfg.perturb_yaw_rad)
+            out.append((x + float(dx), y + float(dy), yaw + float(dyaw)))
+        return out
+
+    def rollout(self, controller: PlannerController, start: Start,
+                pose: tuple[float, float, float] | None = None) -> Rollout:
         stretch = self.poses[start.step:start.end_step + 1, :2]
         end = stretch[-1]
         back = stretch[max(0, len(stretch) - 6)]
@@ -230,7 +246,7 @@ class ClosedLoopProblem:
                  + self.cfg.time_slack_s)
         self.world.scan_noise_std_m = self.cfg.scan_noise_std_m
         return drive(self.world, controller, start.seed, step=start.step, time_limit_s=limit,
-                     stall_timeout_s=self.cfg.stall_timeout_s, until=finished)
+                     stall_timeout_s=self.cfg.stall_timeout_s, until=finished, pose=pose)
 
     def score(self, rollout: Rollout, start: Start) -> RolloutScore:
         """L_r of one rollout (see the module doc)."""
@@ -266,13 +282,22 @@ def score_candidate(problem: ClosedLoopProblem, values: Mapping[str, Any],
     """One candidate set (all of the space's parameters, ROS names) driven from every start
     and scored (see the module doc). The one function an executor runs per candidate."""
     controller = problem.controller(values)
-    scores = tuple(problem.score(problem.rollout(controller, s), s) for s in starts)
-    weights = np.array([s.weight for s in starts], dtype=np.float64)
+    scores: list[RolloutScore] = []
+    weights_list: list[float] = []
+    for s in starts:
+        poses = problem.start_poses(s)
+        for pose in poses:  # a perturbed start's rollouts share its weight
+            rollout = (problem.rollout(controller, s) if pose is None
+                       else problem.rollout(controller, s, pose))
+            scores.append(problem.score(rollout, s))
+            weights_list.append(s.weight / len(poses))
+    weights = np.array(weights_list, dtype=np.float64)
     losses = np.array([r.loss for r in scores], dtype=np.float64)
     base = float((weights * losses).sum() / weights.sum()) if weights.sum() > 0 else (
         float(losses.mean()) if len(losses) else 0.0)
     collisions = sum(r.collided for r in scores)
-    return CandidateScore(base + problem.cfg.weights.collision * collisions, collisions, scores)
+    return CandidateScore(base + problem.cfg.weights.collision * collisions, collisions,
+                          tuple(scores))
 
 
 @dataclass
