@@ -265,3 +265,24 @@ def test_perturbed_starts_are_the_same_for_every_candidate_and_share_the_weight(
     score = score_candidate(p, {}, [start])
     assert driven == poses and len(score.rollouts) == 3
     assert score.loss == pytest.approx(np.mean([r.loss for r in score.rollouts]))
+
+
+def test_a_demo_whose_world_cannot_be_rebuilt_is_refused_with_nothing_written(
+        small_demo: Path, tmp_path: Path) -> None:
+    """Too few scans: `vagn tune --closed-loop` says so in one line, exit 2, before the Eq. 1
+    search writes anything (no library, no checkpoints, no world, no Eq. 1 library)."""
+    from tests.sim.test_rebuilt import write_variant
+    from vagn.ingest import Demo
+
+    ranges = np.asarray(Demo.load(small_demo).scan_ranges).copy()
+    ranges[Config().world.min_scans - 1:] = np.inf
+    few = write_variant(small_demo, tmp_path / "few", scan_ranges=ranges)
+    shutil.copy(small_demo / "segments.yaml", few / "segments.yaml")
+    before = sorted(p.name for p in few.iterdir())
+    r = run_vagn("tune", str(few), "--out", str(tmp_path / "lib.yaml"), "--closed-loop",
+                 "--eq1-out", str(tmp_path / "eq1.yaml"))
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip()
+    assert err.startswith("error: ") and "\n" not in err and "too few scans" in err
+    assert sorted(p.name for p in few.iterdir()) == before
+    assert not any(tmp_path.glob("lib.yaml*")) and not (tmp_path / "eq1.yaml").exists()

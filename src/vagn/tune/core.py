@@ -153,6 +153,7 @@ def tune(
         )
     fixed = dict(config.planner.fixed(config.robot))
     fingerprint = _fingerprint(demo, labels, segmentation, config, seed, budget)
+    world = _demo_world(Path(demo_dir), demo, config) if refining else None
     checkpoints = Path(str(out) + ".checkpoint")
     if checkpoints.exists() and not resume:
         shutil.rmtree(checkpoints)
@@ -200,7 +201,7 @@ def tune(
             eq1_out.parent.mkdir(parents=True, exist_ok=True)
             library.write(eq1_out)
         library, refine_times = _refine_all(library, shared, workers, progress, segmentation,
-                                            labels)
+                                            labels, world)
         times = {n: times.get(n, 0.0) + refine_times.get(n, 0.0) for n in library.contexts}
     out.parent.mkdir(parents=True, exist_ok=True)
     library.write(out)
@@ -223,6 +224,7 @@ def refine_library(demo_dir: Path, eq1_library: Path, out: Path, config: Config,
     labels = segmentation.labels(np.asarray(demo.stamp_ns), where=str(seg_path))
     space = space_for(config.planner.name).with_bounds(dict(config.tune.bounds),
                                                        dict(config.tune.start))
+    world = _demo_world(Path(demo_dir), demo, config)
     checkpoints = Path(str(out) + ".checkpoint")
     if checkpoints.exists() and not resume:
         shutil.rmtree(checkpoints)
@@ -234,30 +236,42 @@ def refine_library(demo_dir: Path, eq1_library: Path, out: Path, config: Config,
         fingerprint=_fingerprint(demo, labels, segmentation, config, seed,
                                  int(library.meta.get("budget", 0))),
     )
-    refined, times = _refine_all(library, shared, workers, progress, segmentation, labels)
+    refined, times = _refine_all(library, shared, workers, progress, segmentation, labels,
+                                 world)
     out.parent.mkdir(parents=True, exist_ok=True)
     refined.write(out)
     shutil.rmtree(checkpoints, ignore_errors=True)
     return TuneResult(refined, out, times)
 
 
+def _demo_world(demo_dir: Path, demo: Demo, config: Config) -> Any:
+    """The demo's rebuilt world (`DEMO/world/`, checked against the demo), or built in memory
+    when it has none: before anything is written, so that a demo whose world cannot be
+    rebuilt (no poses or scans, too few scans) is refused with nothing written."""
+    from vagn.sim.rebuilt import WorldMap, build_world, world_dir_of
+
+    world_dir = world_dir_of(demo_dir)
+    if (world_dir / "manifest.json").is_file():
+        world = WorldMap.load(world_dir)
+        world.check_demo(demo)
+        return world
+    return build_world(demo, config)
+
+
 def _refine_all(library: Library, shared: dict[str, Any], workers: int,
                 progress: Progress | None, segmentation: Segmentation,
-                labels: np.ndarray) -> tuple[Library, dict[str, float]]:
+                labels: np.ndarray, world: Any) -> tuple[Library, dict[str, float]]:
     """Each tuned context's Eq. 1 set refined in closed loop (`vagn.tune.refine`)."""
-    from vagn.sim.rebuilt import WorldMap, build_world, demo_sha256, world_dir_of
+    from vagn.sim.rebuilt import demo_poses, demo_sha256, world_dir_of
 
     config: Config = shared["config"]
     cl = config.tune.closed_loop
     demo_dir = Path(shared["demo_dir"])
     world_dir = world_dir_of(demo_dir)
     demo = Demo.load(demo_dir)
-    if (world_dir / "manifest.json").is_file():
-        world = WorldMap.load(world_dir)
-        world.check_demo(demo)
-    else:  # the demo's world is one of its artifacts: written once, beside its other files
-        world = build_world(demo, config)
-        world.save(world_dir, trajectory_xy=np.asarray(demo.pose)[:, :2])
+    if not (world_dir / "manifest.json").is_file():
+        # the demo's world is one of its artifacts: written once, beside its other files
+        world.save(world_dir, trajectory_xy=demo_poses(demo)[:, :2])
     eq1 = {name: dict(e.parameters) for name, e in library.contexts.items() if not e.fallback}
     refine_shared = {
         **shared, "mode": "closed_loop", "world_dir": world_dir, "eq1": eq1,
