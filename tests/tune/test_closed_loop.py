@@ -183,18 +183,18 @@ def test_the_refined_library_records_both_fits_and_eq1_stays_exact(demo_copy: Pa
     for name, entry in lib.contexts.items():
         record = entry.fit["closed_loop"]
         assert record["eq1_parameters"] == off.library.contexts[name].parameters
-        if record["fallback"]:
+        if record["fallback"]:  # fewer than two starts: nothing to select on, Eq. 1 kept
+            assert record["starts"] < 2 and "start" in record["why"]
             assert entry.parameters == off.library.contexts[name].parameters
             continue
         refined += 1
-        assert record["evaluations"] >= 12 and record["starts"] >= 1
-        if record["held_out"]:  # selected on the held-out starts: never worse there
-            assert record["holdout_refined"]["loss"] <= record["holdout_eq1"]["loss"]
-        else:
-            assert record["train_refined"]["loss"] <= record["train_eq1"]["loss"]
+        assert record["evaluations"] >= 12 and record["starts"] >= 2
+        # selected on the held-out starts: never worse there than Eq. 1's set
+        assert record["held_out"] >= 1
+        assert record["holdout_refined"]["loss"] <= record["holdout_eq1"]["loss"]
         if record["chosen"] == "eq1":
             assert entry.parameters == off.library.contexts[name].parameters
-    assert refined >= 2
+    assert refined >= 1
     assert lib.meta["closed_loop"]["weights"] == config.to_dict()["tune"]["closed_loop"][
         "weights"]
     # the same seed, one worker: the same library

@@ -81,7 +81,8 @@ class TuneResult:
             if r is None:
                 continue
             if r.get("fallback"):
-                rows.append((name, 0, 0, "-", "-", "Eq. 1 (no start)"))
+                rows.append((name, int(r["starts"]), 0, "-", "-",
+                             "Eq. 1 (no start)" if not r["starts"] else "Eq. 1 (one start)"))
                 continue
 
             def pair(kind: str, r: dict[str, Any] = r) -> str:
@@ -296,10 +297,10 @@ def _refine_all(library: Library, shared: dict[str, Any], workers: int,
     times: dict[str, float] = {}
     for name, fit in fits.items():
         entry = contexts[name]
-        if fit is None:  # no start in the context: its Eq. 1 set, flagged
-            record: dict[str, Any] = {"fallback": True, "starts": 0,
-                                      "why": "no start: no segment of the context is "
-                                             f"{cl.min_start_s:g} s long",
+        if isinstance(fit, int):  # fewer than two starts: its Eq. 1 set, flagged
+            why = (f"no start: no segment of the context is {cl.min_start_s:g} s long"
+                   if fit == 0 else "one start: none to hold out and select on")
+            record: dict[str, Any] = {"fallback": True, "starts": fit, "why": why,
                                       "eq1_parameters": dict(entry.parameters)}
             contexts[name] = ContextEntry(entry.parameters, {**entry.fit, "closed_loop": record})
             continue
@@ -390,8 +391,9 @@ def _worker_init(threads: int, progress_queue: Any, shared: dict[str, Any]) -> N
 
 
 def _refine_one(index: int, name: str,
-                report: Callable[[int, float], None] | None) -> RefineFit | None:
-    """Context `index`'s Eq. 1 set refined in closed loop; None when it has no start."""
+                report: Callable[[int, float], None] | None) -> RefineFit | int:
+    """Context `index`'s Eq. 1 set refined in closed loop; the number of its starts instead
+    when it has none to hold out (fewer than two)."""
     from vagn.tune.closed_loop import ClosedLoopObjective
     from vagn.tune.refine import refine
 
@@ -401,8 +403,9 @@ def _refine_one(index: int, name: str,
     problem = s["problem"]
     seed = context_seed(s["seed"], index)
     starts = problem.starts(s["labels"], index, seed)
-    if not starts:
-        return None
+    if not any(st.held_out for st in starts):
+        # nothing to select on: a set fitted to one start is not adopted unchecked
+        return len(starts)
     objective = ClosedLoopObjective(problem, s["space"],
                                     config.tune.closed_loop_free(s["space"].planner),
                                     tuple(starts), s["eq1"][name])

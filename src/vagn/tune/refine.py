@@ -11,7 +11,8 @@ serve Eq. 1's needles, and each costs a dozen closed-loop drives.
 Selection: the `finalists` best sets of the search (of distinct training losses) and Eq. 1's
 set are driven from
 the held-out starts; the one with the least held-out loss is the context's set (ties: the
-lesser training loss). A context without held-out starts takes the best training loss. Both
+lesser training loss). Without held-out starts the best training loss wins (`vagn tune`
+never refines such a context: it keeps its Eq. 1 set, flagged). Both
 losses of both the chosen set and Eq. 1's are recorded. Since collisions weigh more than any
 other term, a set that collides on a start never wins over one that does not.
 
