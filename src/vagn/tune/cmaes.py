@@ -121,6 +121,25 @@ def new_strategy(x0: np.ndarray, sigma0: float, lower: np.ndarray, upper: np.nda
         return cma.CMAEvolutionStrategy(np.asarray(x0, dtype=np.float64).tolist(), sigma0, opts)
 
 
+def strategy_state(es: Any) -> dict[str, Any]:
+    """What a checkpoint keeps of a running optimizer: itself, and numpy's global random
+    state (with integer variables cma draws from it, so the pickle alone would not continue
+    identically)."""
+    return {"es": es, "np_random": np.random.get_state()}
+
+
+def resumed_strategy(state: dict[str, Any]) -> Any:
+    """The optimizer of a checkpoint (`strategy_state`), ready to continue identically."""
+    es = state["es"]
+    # the pickle turned cma's sampler (bound to numpy's global RandomState) into a copy;
+    # rebind it, so that sampling and the integer handling share one stream again
+    es.opts["randn"] = np.random.randn
+    if hasattr(es.sm, "randn"):
+        es.sm.randn = np.random.randn
+    np.random.set_state(state["np_random"])
+    return es
+
+
 def run_cmaes(
     objective: ContextObjective,
     *,
@@ -178,13 +197,7 @@ def run_cmaes(
         best_x, best_loss, evaluations, generations, elapsed = x0.copy(), loss0, 1, 0, 0.0
         doublings = sweeps = 0
     else:
-        es = state["es"]
-        # the pickle turned cma's sampler (bound to numpy's global RandomState) into a copy;
-        # rebind it, so that sampling and the integer handling share one stream again
-        es.opts["randn"] = np.random.randn
-        if hasattr(es.sm, "randn"):
-            es.sm.randn = np.random.randn
-        np.random.set_state(state["np_random"])
+        es = resumed_strategy(state)
         loss0, best_x, best_loss = state["loss0"], state["best_x"], state["best_loss"]
         evaluations, generations, elapsed = (
             state["evaluations"], state["generations"], state["elapsed"]
@@ -196,8 +209,8 @@ def run_cmaes(
     def save() -> None:
         if checkpoint is not None:
             _save(checkpoint, {
-                "fingerprint": fingerprint, "done": False, "es": es,
-                "np_random": np.random.get_state(), "loss0": loss0, "best_x": best_x,
+                "fingerprint": fingerprint, "done": False, **strategy_state(es),
+                "loss0": loss0, "best_x": best_x,
                 "best_loss": best_loss, "evaluations": evaluations, "generations": generations,
                 "doublings": doublings, "sweeps": sweeps, "fixed": fixed,
                 "elapsed": elapsed + time.perf_counter() - started,

@@ -34,7 +34,7 @@ import numpy as np
 
 from vagn.errors import VagnError
 from vagn.tune.closed_loop import CandidateScore, ClosedLoopObjective
-from vagn.tune.cmaes import _load, _save, new_strategy
+from vagn.tune.cmaes import _load, _save, new_strategy, resumed_strategy, strategy_state
 
 Progress = Callable[[int, float], None]  # (candidates so far, best training loss so far)
 ARCHIVE = 64  #: the best sets kept for the finalists (some share a training loss)
@@ -104,11 +104,7 @@ def refine(objective: ClosedLoopObjective, *, budget: int, popsize: int, sigma0:
         cycles = _cycles([eq1])
         es = new_strategy(x0, sigma0, lower, upper, ints, popsize, seed, budget)
     else:
-        es = state["es"]
-        es.opts["randn"] = np.random.randn  # see vagn.tune.cmaes: rebind cma's sampler
-        if hasattr(es.sm, "randn"):
-            es.sm.randn = np.random.randn
-        np.random.set_state(state["np_random"])
+        es = resumed_strategy(state)
         eq1, archive = state["eq1"], state["archive"]
         best_x, best_loss = state["best_x"], state["best_loss"]
         evaluations, generations = state["evaluations"], state["generations"]
@@ -144,8 +140,8 @@ def refine(objective: ClosedLoopObjective, *, budget: int, popsize: int, sigma0:
             best_x, best_loss = asked[j].copy(), float(losses[j])
         if checkpoint is not None:
             _save(checkpoint, {
-                "fingerprint": fingerprint, "done": False, "es": es,
-                "np_random": np.random.get_state(), "eq1": eq1, "archive": archive,
+                "fingerprint": fingerprint, "done": False, **strategy_state(es),
+                "eq1": eq1, "archive": archive,
                 "best_x": best_x, "best_loss": best_loss, "evaluations": evaluations,
                 "generations": generations, "doublings": doublings, "cycles": cycles,
                 "elapsed": elapsed + time.perf_counter() - started})
