@@ -185,6 +185,7 @@ class ClosedLoopProblem:
         # raytrace_range: a farther return's exact range changes nothing it holds
         lc = config.local_costmap
         world.exact_within_m = max(lc.obstacle_range_m, lc.raytrace_range_m) + EXACT_MARGIN_M
+        world.scan_noise_std_m = self.cfg.scan_noise_std_m
         self.fixed = dict(fixed)
         self.cfg = config.tune.closed_loop
         demo = world.demo
@@ -244,7 +245,6 @@ class ClosedLoopProblem:
 
         limit = (self.cfg.time_factor * (self.stamp_s[start.end_step] - self.stamp_s[start.step])
                  + self.cfg.time_slack_s)
-        self.world.scan_noise_std_m = self.cfg.scan_noise_std_m
         return drive(self.world, controller, start.seed, step=start.step, time_limit_s=limit,
                      stall_timeout_s=self.cfg.stall_timeout_s, until=finished, pose=pose)
 
