@@ -185,7 +185,7 @@ class ClosedLoopProblem:
         # raytrace_range: a farther return's exact range changes nothing it holds
         lc = config.local_costmap
         world.exact_within_m = max(lc.obstacle_range_m, lc.raytrace_range_m) + EXACT_MARGIN_M
-        world.scan_noise_std_m = self.cfg.scan_noise_std_m
+        world.scan_noise_std_m = config.tune.closed_loop.scan_noise_std_m
         self.fixed = dict(fixed)
         self.cfg = config.tune.closed_loop
         demo = world.demo
