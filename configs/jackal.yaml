@@ -248,6 +248,12 @@ context:                           # the context predictor (vagn train; the runt
     colour: 0.05                   # small: bins differ only in colour
     crop_px: 6
     shadow: 0.4                    # a random vertical band (shadow, sunlit wall) × 1 ± this
+  memory_m: 0.95                   # the network also sees the frame from this many metres of
+                                   # travel back (odometry); 0: the paper's single-frame nets
+  memory_range_m: [0.8, 1.1]       # distances back the runtime meets at 5 Hz (≤ 1.5 m/s);
+                                   # training draws from it, the runtime uses nothing outside
+  memory_max_age_s: 3.0            # an older past frame is not used (stopped, turned, backed up)
+  memory_missing_p: 0.15           # training: share of frames with no past frame (the start)
   rate_hz: 5.0                     # runtime: predictions per second (the paper's 5 Hz)
   hysteresis_frames: 3             # M: a new context must win M consecutive predictions
   confidence_threshold: 0.6        # below it the predictor is unsure ...

@@ -793,6 +793,21 @@ class ContextConfig:
     patience: int = 8  #: early stopping: epochs without a lower validation loss
     refit: bool = True  #: export a model trained again on every frame up to the best epoch
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    #: memory: the network also sees the frame from this far back along the odometry's path
+    #: (metres of travel; 0: the paper's single-frame networks). The context is where the robot
+    #: stands, the camera sees 0.7–3 m ahead: at a context's end the current frame alone cannot
+    #: tell (CN's last frames show no cement), the frame from a metre back can.
+    memory_m: float = 0.95
+    #: the distances back the runtime can meet: at 5 Hz and up to 1.5 m/s the entry nearest to
+    #: memory_m lies within ±0.15 m of it. Training draws the distance from this range; the
+    #: runtime uses no entry outside it.
+    memory_range_m: tuple[float, float] = (0.8, 1.1)
+    #: an entry older than this is not used (the robot stopped, turned on the spot or backed
+    #: up): the predictor then runs as at the start, with the current frame as the past one
+    memory_max_age_s: float = 3.0
+    #: training: this share of the frames sees the current frame as the past one (the start,
+    #: odometry lost)
+    memory_missing_p: float = 0.15
     rate_hz: float = 5.0  #: runtime: predictions per second (the paper's 5 Hz)
     hysteresis_frames: int = 3  #: M: a new context must win this many consecutive predictions
     confidence_threshold: float = 0.6  #: below it the predictor is unsure
@@ -818,6 +833,14 @@ class ContextConfig:
                             "unsure_hold_s ≥ 0 are required")
         if not 0 <= self.confidence_threshold < 1:
             raise VagnError(f"{where}: context.confidence_threshold must lie in [0, 1)")
+        lo, hi = self.memory_range_m
+        if self.memory_m < 0 or (self.memory_m > 0 and not 0 < lo <= self.memory_m <= hi):
+            raise VagnError(f"{where}: context.memory_m must be 0 (single frame) or lie inside "
+                            f"context.memory_range_m (0 < low ≤ memory_m ≤ high), got "
+                            f"{self.memory_m:g} and [{lo:g}, {hi:g}]")
+        if self.memory_max_age_s <= 0 or not 0 <= self.memory_missing_p < 1:
+            raise VagnError(f"{where}: context.memory_max_age_s must be > 0 and "
+                            "memory_missing_p lie in [0, 1)")
 
 
 @dataclass(frozen=True)

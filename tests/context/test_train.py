@@ -15,6 +15,7 @@ from tests.conftest import run_vagn
 from vagn.config import Config
 from vagn.context import predict, train
 from vagn.context.core import TrainResult
+from vagn.context.networks import IMAGE_EMBEDDING, MemoryNetV
 from vagn.errors import VagnError
 from vagn.runtime.model_file import EXTRA_FILE, ContextModel, torchscript_notices_silenced
 
@@ -96,10 +97,27 @@ def _inputs(n: int = 5) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _in_memory(result: TrainResult, images: np.ndarray, scans: np.ndarray) -> np.ndarray:
+    """The trained network's logits, each frame its own past one (a memory network)."""
     args = [torch.from_numpy(images)] + ([torch.from_numpy(scans)]
                                          if result.modality == "vg" else [])
+    if isinstance(result.network, MemoryNetV):
+        n = len(images)
+        args += [torch.zeros(n, IMAGE_EMBEDDING), torch.zeros(n, 1)]
     with torch.no_grad():
-        return result.network(*args).numpy()
+        out = result.network(*args)
+    return (out[0] if isinstance(out, tuple) else out).numpy()
+
+
+def test_the_default_model_has_memory_and_memory_m_0_the_paper_s(trained, small_demo: Path,
+                                                                 tmp_path: Path) -> None:
+    for modality in ("v", "vg"):
+        meta = ContextModel(trained[modality].onnx_path).metadata
+        assert meta.memory.memory_m == 0.95 and meta.memory.range_m == (0.8, 1.1)
+        assert isinstance(trained[modality].network, MemoryNetV)
+    single = small_config().with_overrides(context={"memory_m": 0.0, "epochs": 1})
+    result = train(small_demo, tmp_path / "single.pt", single, "vg", seed=0)
+    assert not isinstance(result.network, MemoryNetV)
+    assert not ContextModel(result.onnx_path).memory.enabled
 
 
 @pytest.mark.parametrize("modality", ["v", "vg"])

@@ -68,10 +68,11 @@ def terrain_segments(small_demo: Path, tmp_path_factory: pytest.TempPathFactory)
 @pytest.fixture(scope="session")
 def vg_terrain_model(small_demo: Path, terrain_segments: Path,
                      tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A VG model that tells grass from cement confidently (eight epochs)."""
+    """A VG model that tells grass from cement confidently (eight epochs), single-frame: the
+    node's tests feed it frames without odometry."""
     from vagn.context import train
 
     root = tmp_path_factory.mktemp("runtime-vg")
-    cfg = small_context_config(epochs=8, learning_rate=0.005)
+    cfg = small_context_config(epochs=8, learning_rate=0.005, memory_m=0.0)
     return train(small_demo, root / "model.pt", cfg, "vg", seed=0,
                  segments=terrain_segments).model_path

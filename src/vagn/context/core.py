@@ -23,8 +23,9 @@ from vagn.atomic import write_text, write_with
 from vagn.config import Config
 from vagn.context.data import load_frames, split_by_time
 from vagn.context.export import export, metadata
-from vagn.context.train import EpochReport, confusion, fit, pick_device
+from vagn.context.train import EpochReport, confusion, fit, memory_settings, pick_device
 from vagn.errors import VagnError
+from vagn.runtime.memory import FrameMemory, travelled_m
 from vagn.runtime.model_file import MODALITIES, ContextModel, softmax
 from vagn.runtime.predictor import ContextPolicy
 from vagn.runtime.preprocess import images_to_input, scan_to_input
@@ -90,7 +91,7 @@ def train(demo: Path, out: Path, config: Config, modality: str, *, epochs: int |
                 "refit_steps": refit_steps}
     meta = metadata(frames.contexts, modality, cfg.input_size, exported.mean_rgb,
                     exported.std_rgb, cfg.scan_beams, frames.scan_beams_in, cfg.scan_clip_m,
-                    training)
+                    training, memory_settings(cfg))
     onnx_path = out.with_suffix(".onnx")
     check = val_idx[:16]
     export(exported.model, meta, out, onnx_path, frames.images[check], frames.scans[check])
@@ -199,17 +200,10 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
                             f"({', '.join(meta.contexts)})")
         labels = np.asarray([meta.contexts.index(names[i])
                              for i in seg.labels(demo.stamp_ns, where=str(seg_file))])
-    probs = []
-    for start in range(0, len(raw), 64):
-        x = images_to_input(raw[start:start + 64], "rgb8", meta.input_size)
-        s = None
-        if meta.modality == "vg":
-            s = scan_to_input(np.asarray(demo.scan_ranges[start:start + 64]), meta.scan_beams,
-                              meta.scan_clip_m, meta.scan_beams_in)
-        probs.append(softmax(model.logits(x, s)))
-    p = np.concatenate(probs)
-    predicted, confidence = p.argmax(axis=1), p.max(axis=1)
     cfg = config.context
+    p = demo_probabilities(model, raw, np.asarray(demo.scan_ranges), np.asarray(demo.time_s),
+                           travelled_m(np.asarray(demo.pose)[:, :2]), cfg.rate_hz)
+    predicted, confidence = p.argmax(axis=1), p.max(axis=1)
     policy = ContextPolicy(cfg.hysteresis_frames, cfg.confidence_threshold, cfg.unsure_hold_s)
     active = active_at_rate(policy, np.asarray(demo.time_s),
                             [meta.contexts[k] for k in predicted], confidence, cfg.rate_hz)
@@ -235,6 +229,55 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
                       recall, active_agreement, active_recall)
 
 
+def rate_slots(time_s: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Which recorded frames the robot's node would judge: the newest frame once its slot has
+    come, slots `1 / rate_hz` s apart (N bool)."""
+    period_s = 1.0 / rate_hz
+    out, next_slot = np.zeros(len(time_s), dtype=bool), -np.inf
+    for i, t in enumerate(time_s):
+        if t >= next_slot - 1e-6:  # 20 Hz stamps reach a 0.2 s slot only up to rounding
+            out[i], next_slot = True, t + period_s
+    return out
+
+
+def demo_probabilities(model: ContextModel, images: np.ndarray, scan_ranges: np.ndarray,
+                       time_s: np.ndarray, travelled: np.ndarray, rate_hz: float,
+                       batch: int = 64) -> np.ndarray:
+    """N×K softmax of every recorded frame. A memory model's past frame is the one the robot
+    would have had: its memory holds the frames judged at `rate_hz` (`rate_slots`), and the
+    choice is the runtime's (`FrameMemory`); every frame is embedded first, then judged."""
+    meta = model.metadata
+
+    def inputs(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray | None]:
+        x = images_to_input(images[lo:hi], "rgb8", meta.input_size)
+        s = None
+        if meta.modality == "vg":
+            s = scan_to_input(scan_ranges[lo:hi], meta.scan_beams, meta.scan_clip_m,
+                              meta.scan_beams_in)
+        return x, s
+
+    n = len(images)
+    if not model.memory.enabled:
+        return np.concatenate([softmax(model.logits(*inputs(lo, min(lo + batch, n))))
+                               for lo in range(0, n, batch)])
+    embeddings = np.concatenate([model.run(*inputs(lo, min(lo + batch, n)))[1]
+                                 for lo in range(0, n, batch)])
+    memory, slots = FrameMemory(model.memory), rate_slots(time_s, rate_hz)
+    past = np.zeros_like(embeddings)
+    has = np.zeros((n, 1), np.float32)
+    for i in range(n):
+        got = memory.past(float(travelled[i]), float(time_s[i]))
+        if got is not None:
+            past[i], has[i] = got, 1.0
+        if slots[i]:
+            memory.add(float(travelled[i]), float(time_s[i]), embeddings[i])
+    out = []
+    for lo in range(0, n, batch):
+        hi = min(lo + batch, n)
+        out.append(softmax(model.run(*inputs(lo, hi), past[lo:hi], has[lo:hi])[0]))
+    return np.concatenate(out)
+
+
 def active_at_rate(policy: ContextPolicy, time_s: np.ndarray, predicted: Sequence[str],
                    confidence: np.ndarray, rate_hz: float) -> list[str]:
     """The runtime policy's active set ("default" or a context) at every recorded frame, run as
@@ -242,12 +285,10 @@ def active_at_rate(policy: ContextPolicy, time_s: np.ndarray, predicted: Sequenc
     apart), the decision holding until the next. Hysteresis counts predictions, so at the
     paper's 5 Hz a new context wins (M − 1) / 5 s after it is first seen, whatever the
     recording's frame rate."""
-    period_s = 1.0 / rate_hz
-    active, current, next_slot = [], "default", -np.inf
-    for t, name, c in zip(time_s, predicted, confidence):
-        if t >= next_slot - 1e-6:  # 20 Hz stamps reach a 0.2 s slot only up to rounding
+    active, current = [], "default"
+    for t, name, c, slot in zip(time_s, predicted, confidence, rate_slots(time_s, rate_hz)):
+        if slot:
             current = policy.observe(name, float(c), float(t)).context or "default"
-            next_slot = t + period_s
         active.append(current)
     return active
 

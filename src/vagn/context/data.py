@@ -16,6 +16,7 @@ import numpy as np
 
 from vagn.errors import VagnError
 from vagn.ingest import Demo
+from vagn.runtime.memory import MemorySettings, past_index, travelled_m
 from vagn.runtime.preprocess import images_to_input, scan_to_input
 from vagn.segment.segments import Segmentation
 
@@ -29,6 +30,10 @@ class Frames:
     labels: np.ndarray  #: N int64 context index (−1 where unknown)
     contexts: tuple[str, ...]
     scan_beams_in: int
+    #: N the distance travelled along the odometry's path (m, from 0) and the time (s): where
+    #: a memory network's past frame is found (`vagn.runtime.memory`)
+    travelled_m: np.ndarray
+    time_s: np.ndarray
 
 
 def load_frames(demo_dir: Path, input_hw: tuple[int, int], scan_beams: int, scan_clip_m: float,
@@ -48,7 +53,8 @@ def load_frames(demo_dir: Path, input_hw: tuple[int, int], scan_beams: int, scan
         labels, contexts = np.full(demo.num_steps, -1, dtype=np.int64), ()
     images = images_to_input(np.asarray(raw), "rgb8", input_hw)
     scans = scan_to_input(np.asarray(demo.scan_ranges), scan_beams, scan_clip_m)
-    return Frames(images, scans, labels, contexts, int(demo.scan_ranges.shape[1]))
+    return Frames(images, scans, labels, contexts, int(demo.scan_ranges.shape[1]),
+                  travelled_m(np.asarray(demo.pose)[:, :2]), np.asarray(demo.time_s))
 
 
 def split_by_time(labels: np.ndarray, val_fraction: float, guard_steps: int,
@@ -77,3 +83,10 @@ def split_by_time(labels: np.ndarray, val_fraction: float, guard_steps: int,
                             f"({int((labels == k).sum())}) to hold out a validation block "
                             f"with {guard_steps} guard frames on each side")
     return train, val
+
+
+def past_frames(frames: Frames, back_m: np.ndarray, settings: MemorySettings) -> np.ndarray:
+    """For every frame, the frame `back_m[i]` of travel back (the runtime's choice,
+    `vagn.runtime.memory.past_index`), or -1 where there is none (the start, a stop)."""
+    return np.asarray([past_index(frames.travelled_m, frames.time_s, i, float(back_m[i]),
+                                  settings) for i in range(len(frames.labels))], dtype=np.int64)

@@ -156,8 +156,77 @@ class ContextNetVG(nn.Module):
         return self.head(torch.cat([self.image(image), self.scan(scan)], dim=1))
 
 
+class MemoryNetV(nn.Module):
+    """V with memory: the image branch (one set of weights) embeds the current frame and the
+    frame from `memory_m` of travel back, and the two embeddings are concatenated before the
+    head (`MemoryNetVG`: and the scan's).
+
+    The file's graph takes the past frame's *embedding*, so the robot embeds each frame once
+    and keeps the embeddings (`vagn.runtime.memory.FrameMemory`):
+    `forward(image, past_embedding, has_past) -> (logits, embedding)`, where `has_past` (N×1,
+    0 or 1) says whether a past frame is given; where it is 0 the current frame's embedding
+    stands in (the start, a stop, lost odometry), in the same call. Training feeds both frames'
+    pixels (`fit_forward`)."""
+
+    def __init__(self, num_contexts: int, input_hw: Sequence[int], mean_rgb: Sequence[float],
+                 std_rgb: Sequence[float], scan_embedding: int = 0) -> None:
+        super().__init__()
+        self.image = ImageBranch(input_hw, mean_rgb, std_rgb)
+        self.head = mlp((2 * IMAGE_EMBEDDING + scan_embedding, HEAD_HIDDEN, num_contexts),
+                        DROPOUT)
+
+    def classify(self, now: torch.Tensor, past: torch.Tensor, has_past: torch.Tensor,
+                 scan_part: torch.Tensor | None) -> torch.Tensor:
+        past = has_past * past + (1.0 - has_past) * now
+        if scan_part is None:
+            return self.head(torch.cat([now, past], dim=1))
+        return self.head(torch.cat([now, past, scan_part], dim=1))
+
+    def forward(self, image: torch.Tensor, past_embedding: torch.Tensor,
+                has_past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        now = self.image(image)
+        return self.classify(now, past_embedding, has_past, None), now
+
+    def embed_pair(self, image: torch.Tensor,
+                   past_image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # both frames in one batch: one pass, and batch norm sees them together
+        both = self.image(torch.cat([image, past_image], dim=0))
+        n = image.shape[0]
+        return both[:n], both[n:]
+
+    def fit_forward(self, image: torch.Tensor, past_image: torch.Tensor, has_past: torch.Tensor,
+                    scan: torch.Tensor) -> torch.Tensor:
+        """Logits from both frames' pixels (training, validation); `scan` is unused."""
+        now, past = self.embed_pair(image, past_image)
+        return self.classify(now, past, has_past, None)
+
+
+class MemoryNetVG(MemoryNetV):
+    """VG with memory (see `MemoryNetV`): `forward(image, scan, past_embedding, has_past) ->
+    (logits, embedding)`."""
+
+    def __init__(self, num_contexts: int, input_hw: Sequence[int], mean_rgb: Sequence[float],
+                 std_rgb: Sequence[float]) -> None:
+        super().__init__(num_contexts, input_hw, mean_rgb, std_rgb, SCAN_EMBEDDING)
+        self.scan = ScanBranch()
+
+    def forward(self, image: torch.Tensor, scan: torch.Tensor,  # type: ignore[override]
+                past_embedding: torch.Tensor,
+                has_past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        now = self.image(image)
+        return self.classify(now, past_embedding, has_past, self.scan(scan)), now
+
+    def fit_forward(self, image: torch.Tensor, past_image: torch.Tensor, has_past: torch.Tensor,
+                    scan: torch.Tensor) -> torch.Tensor:
+        now, past = self.embed_pair(image, past_image)
+        return self.classify(now, past, has_past, self.scan(scan))
+
+
 def build(modality: str, num_contexts: int, input_hw: Sequence[int], mean_rgb: Sequence[float],
-          std_rgb: Sequence[float]) -> nn.Module:
+          std_rgb: Sequence[float], memory: bool = False) -> nn.Module:
+    if memory:
+        net = MemoryNetV if modality == "v" else MemoryNetVG
+        return net(num_contexts, input_hw, mean_rgb, std_rgb)
     if modality == "v":
         return ContextNetV(num_contexts, input_hw, mean_rgb, std_rgb)
     return ContextNetVG(num_contexts, input_hw, mean_rgb, std_rgb)

@@ -17,8 +17,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from vagn.config import AugmentConfig, ContextConfig
-from vagn.context.data import Frames
-from vagn.context.networks import build
+from vagn.context.data import Frames, past_frames
+from vagn.context.networks import MemoryNetV, build
+from vagn.runtime.memory import MemorySettings
 
 EMA_DECAY = 0.98  # per batch: about 50 batches (2–3 epochs) of memory
 
@@ -38,16 +39,26 @@ class Trained:
     val_true: np.ndarray
 
 
+def memory_settings(cfg: ContextConfig) -> MemorySettings:
+    """The memory a network trained with `cfg` has (`memory_m` 0: none)."""
+    return MemorySettings(float(cfg.memory_m), (float(cfg.memory_range_m[0]),
+                                                float(cfg.memory_range_m[1])),
+                          float(cfg.memory_max_age_s))
+
+
 def pick_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 def augment(images: torch.Tensor, scans: torch.Tensor, cfg: AugmentConfig,
-            gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            gen: torch.Generator,
+            flip: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Brightness, contrast and per-channel gain jitter, a small random shift, and a mirror
     image of half the frames (scan mirrored with it: the world's left-right layout is not
     what tells contexts apart), per frame. Returns the images, the scans and which frames
-    were mirrored (a caller with left-right targets mirrors those too)."""
+    were mirrored (a caller with left-right targets mirrors those too). With `flip` given,
+    those frames are mirrored (a memory network's past frames: mirrored with their current
+    ones)."""
     n = images.shape[0]
 
     def jitter(shape: tuple[int, ...], amount: float) -> torch.Tensor:
@@ -73,7 +84,8 @@ def augment(images: torch.Tensor, scans: torch.Tensor, cfg: AugmentConfig,
         band = (cols >= lo.view(n, 1)) & (cols < (lo + width).view(n, 1))
         gain = jitter((n, 1), cfg.shadow)
         out = out * torch.where(band, gain, torch.ones(1)).view(n, 1, 1, w)
-    flip = torch.rand(n, generator=gen) < 0.5
+    if flip is None:
+        flip = torch.rand(n, generator=gen) < 0.5
     out = torch.where(flip.view(n, 1, 1, 1), out.flip(3), out)
     # a scan runs counter-clockwise from −π: beam j mirrors to beam (B − 1 − j)
     scans = torch.where(flip.view(n, 1), scans.flip(1), scans)
@@ -99,7 +111,8 @@ def fit(frames: Frames, train_idx: np.ndarray, val_idx: np.ndarray, modality: st
     std = train_images.std(dim=(0, 2, 3)).clamp_min(1e-3)
     mean_rgb = tuple(float(v) for v in mean)
     std_rgb = tuple(float(v) for v in std)
-    model = build(modality, k, cfg.input_size, mean_rgb, std_rgb).to(device)
+    memory = memory_settings(cfg)
+    model = build(modality, k, cfg.input_size, mean_rgb, std_rgb, memory.enabled).to(device)
     # An exponential moving average of the weights (and batch-norm statistics) is what is
     # validated and exported: on a few hundred frames single epochs' models jump between
     # minima (validation loss 0.35 … 0.95 from one epoch to the next), their average does not.
@@ -118,17 +131,46 @@ def fit(frames: Frames, train_idx: np.ndarray, val_idx: np.ndarray, modality: st
     scans = torch.from_numpy(frames.scans)
     images = torch.from_numpy(frames.images)
 
+    # a memory network's past frames: at validation the runtime's own distance back, in
+    # training drawn afresh every epoch from the range the runtime meets, and missing (the
+    # current frame in its place, as at the start) for a share of the frames
+    mem_rng = np.random.default_rng([seed, 1])  # its own stream: single-frame runs unchanged
+    n_frames = len(frames.labels)
+    val_past = (past_frames(frames, np.full(n_frames, memory.memory_m), memory)
+                if memory.enabled else None)
+    train_past = val_past
+
+    def draw_past() -> np.ndarray:
+        lo, hi = memory.range_m
+        past = past_frames(frames, mem_rng.uniform(lo, hi, n_frames), memory)
+        past[mem_rng.random(n_frames) < cfg.memory_missing_p] = -1
+        return past
+
     def forward(net: nn.Module, idx: np.ndarray, train: bool) -> torch.Tensor:
         on = next(net.parameters()).device
         x, s = images[idx], scans[idx]
+        flip = None
         if train:
-            x, s, _ = augment(x, s, cfg.augment, gen)
-        args = [x.to(on)] + ([s.to(on)] if modality == "vg" else [])
-        return net(*args)
+            x, s, flip = augment(x, s, cfg.augment, gen)
+        if not memory.enabled:
+            args = [x.to(on)] + ([s.to(on)] if modality == "vg" else [])
+            return net(*args)
+        past_of = train_past if train else val_past
+        assert past_of is not None
+        j = past_of[idx]
+        has = torch.from_numpy((j >= 0).astype(np.float32)).view(-1, 1)
+        xp = images[np.where(j >= 0, j, idx)]
+        if train:
+            xp, _, _ = augment(xp, s, cfg.augment, gen, flip=flip)
+        inner = net.module if isinstance(net, torch.optim.swa_utils.AveragedModel) else net
+        assert isinstance(inner, MemoryNetV)
+        return inner.fit_forward(x.to(on), xp.to(on), has.to(on), s.to(on))
 
     best_loss, best_state, best_epoch, history = np.inf, None, 0, []
     for epoch in range(1, epochs + 1):
         model.train()
+        if memory.enabled:
+            train_past = draw_past()
         order = rng.permutation(train_idx)
         total = 0.0
         for start in range(0, len(order), cfg.batch_size):

@@ -629,6 +629,9 @@ class PlannerController:
         the costmap takes the scan, `plan` is the plan the world publishes now, and a due
         control cycle or a running recovery decides the command. (v, ω)."""
         t = float(sim_time_s)
+        track = getattr(self.choose, "track", None)
+        if callable(track):  # a chooser that follows the robot's motion (odometry) every step
+            track(observation)
         self._choose(observation, t)
         pose, sensor, pts = self.scan_points(observation)
         s = observation.state

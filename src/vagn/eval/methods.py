@@ -55,6 +55,8 @@ class PredictorChoice:
         self.policy = dict(policy)
         self._predictor: ContextPredictor | None = None
         self._active: str | None = None
+        self._travelled_m = 0.0
+        self._last_xy: tuple[float, float] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {"model_file": self.model_file, "policy": self.policy}
@@ -64,8 +66,19 @@ class PredictorChoice:
 
     def reset(self, seed: int) -> None:
         if self._predictor is not None:
-            self._predictor.policy.reset()
+            self._predictor.reset()
         self._active = None
+        self._travelled_m, self._last_xy = 0.0, None
+
+    def track(self, observation: Observation) -> None:
+        """Every planning step: the distance travelled, as the robot's odometry integrates it
+        (a memory model's past frame is found by it). The simulator's pose is its odometry
+        when drift is off (the default); with drift on its distance scale errs by ~2 %."""
+        xy = (float(observation.state.x_m), float(observation.state.y_m))
+        if self._last_xy is not None:
+            self._travelled_m += float(np.hypot(xy[0] - self._last_xy[0],
+                                                xy[1] - self._last_xy[1]))
+        self._last_xy = xy
 
     def __call__(self, observation: Observation, sim_time_s: float) -> str | None:
         if self._predictor is None:
@@ -73,7 +86,8 @@ class PredictorChoice:
         if observation.image is None:  # no camera frame on this step: nothing new to judge
             return self._active
         scan = observation.scan_ranges_m if self._predictor.needs_scan else None
-        decision = self._predictor.update(observation.image, "rgb8", sim_time_s, scan)
+        decision = self._predictor.update(observation.image, "rgb8", sim_time_s, scan,
+                                          travelled_m=self._travelled_m)
         self._active = decision.context
         return self._active
 

@@ -15,9 +15,18 @@ archive, the ONNX file as the model property `vagn` — so the robot needs nothi
 | scan_beams_in    | the training laser's beam count; another laser is refused            |
 | scan_clip_m      | the range clip before scaling                                        |
 | training         | how it was trained (demo, seed, epochs, validation accuracy)         |
+| memory_m         | (2) metres of travel back to the past frame; 0: a single-frame model  |
+| memory_range_m   | (2) [low, high] the distances back it was trained on; none outside     |
+| memory_max_age_s | (2) a past frame older than this is not used                          |
+| embedding_size   | (2) the length of a frame's embedding (memory models)                 |
 
 Network inputs: `image` N×3×h×w float32 RGB in [0, 1] (and `scan` N×beams float32 in [0, 1]
-for VG); output: `logits` N×K.
+for VG); output: `logits` N×K. A memory model (`memory_m` > 0) has two more inputs,
+`past_embedding` N×E (the past frame's embedding, as this model output it then) and `has_past`
+N×1 (1: use it; 0: the current frame stands in for the past one), and a second output,
+`embedding` N×E (the current frame's, to keep for later): see `vagn.runtime.memory`.
+
+Version 1 files (before memory networks) load and run as single-frame models.
 """
 
 from __future__ import annotations
@@ -26,17 +35,20 @@ import contextlib
 import json
 import warnings
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional, Union
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 
 from vagn.errors import VagnError
+from vagn.runtime.memory import MemorySettings
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 KIND = "vagn-context-model"
 METADATA_KEY = "vagn"  # the ONNX property; the TorchScript extra file is METADATA_KEY + ".json"
 EXTRA_FILE = METADATA_KEY + ".json"
 MODALITIES = ("v", "vg")
+#: the network's inputs in the order TorchScript takes them (those the model has)
+INPUTS = ("image", "scan", "past_embedding", "has_past")
 
 # torch 2.13 marks TorchScript (and the TorchScript-based ONNX exporter) deprecated. vagn keeps
 # TorchScript on purpose (the users' artifact), so exactly these notices are silenced where
@@ -77,6 +89,19 @@ class ModelMetadata:
             self.scan_clip_m = float(data["scan_clip_m"])
         except (KeyError, TypeError, ValueError, IndexError) as err:
             raise VagnError(f"{where}: damaged vagn model metadata ({err})") from None
+        try:
+            memory_m = float(data.get("memory_m", 0.0))
+            lo, hi = (float(v) for v in data.get("memory_range_m", (0.0, 0.0)))
+            max_age_s = float(data.get("memory_max_age_s", 0.0))
+            self.embedding_size = int(data.get("embedding_size", 0))
+        except (TypeError, ValueError) as err:
+            raise VagnError(f"{where}: damaged vagn model metadata ({err})") from None
+        self.memory = MemorySettings(memory_m, (lo, hi), max_age_s)
+        if memory_m < 0 or (memory_m > 0 and not (0 < lo <= memory_m <= hi and max_age_s > 0
+                                                  and self.embedding_size > 0)):
+            raise VagnError(f"{where}: damaged vagn model metadata (memory_m {memory_m:g}, "
+                            f"range [{lo:g}, {hi:g}], max age {max_age_s:g} s, embedding "
+                            f"{self.embedding_size})")
         if self.modality not in MODALITIES or len(self.contexts) < 2:
             raise VagnError(f"{where}: damaged vagn model metadata (modality "
                             f"'{self.modality}', {len(self.contexts)} contexts)")
@@ -108,13 +133,38 @@ class ContextModel:
     def contexts(self) -> List[str]:
         return self.metadata.contexts
 
+    @property
+    def memory(self) -> MemorySettings:
+        return self.metadata.memory
+
     def logits(self, images: np.ndarray, scans: Optional[np.ndarray] = None) -> np.ndarray:
+        """The logits of single frames (a memory model: each frame its own past one)."""
+        return self.run(images, scans)[0]
+
+    def run(self, images: np.ndarray, scans: Optional[np.ndarray] = None,
+            past_embedding: Optional[np.ndarray] = None,
+            has_past: Optional[np.ndarray] = None) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """(logits, embedding) of N frames. A memory model takes the past frames' embeddings
+        (N×E) and which of them to use (N, bool or 0/1; default: none); its embedding is the
+        current frames' (None for a single-frame model)."""
         images = np.ascontiguousarray(images, dtype=np.float32)
+        n = images.shape[0]
         if self.metadata.modality == "vg":
             if scans is None:
                 raise VagnError(f"{self.path}: a VG model needs the laser scan too")
             scans = np.ascontiguousarray(scans, dtype=np.float32)
-        return self._run(images, scans)
+        feed = {"image": images}
+        if scans is not None and self.metadata.modality == "vg":
+            feed["scan"] = scans
+        if self.memory.enabled:
+            e = self.metadata.embedding_size
+            past = (np.zeros((n, e), np.float32) if past_embedding is None
+                    else np.ascontiguousarray(past_embedding, dtype=np.float32).reshape(n, e))
+            has = (np.zeros((n, 1), np.float32) if has_past is None
+                   else np.asarray(has_past, dtype=np.float32).reshape(n, 1))
+            feed["past_embedding"], feed["has_past"] = past, has
+        out = self._run(feed)
+        return out[0], (out[1] if len(out) > 1 else None)
 
     # ------------------------------------------------------------------ backends
     def _load_torchscript(self) -> None:
@@ -133,12 +183,12 @@ class ContextModel:
         self.metadata = ModelMetadata(_parse_json(extra[EXTRA_FILE], self.path), str(self.path))
         module.eval()
 
-        def run(images: np.ndarray, scans: Optional[np.ndarray]) -> np.ndarray:
+        def run(feed: Dict[str, np.ndarray]) -> List[np.ndarray]:
+            # TorchScript takes the inputs by position, in the order of `INPUTS`
             with torch.no_grad():
-                args = [torch.from_numpy(images)]
-                if scans is not None:
-                    args.append(torch.from_numpy(scans))
-                return module(*args).numpy()
+                out = module(*[torch.from_numpy(feed[k]) for k in INPUTS if k in feed])
+            outs = out if isinstance(out, (tuple, list)) else (out,)
+            return [o.numpy() for o in outs]
 
         self._run = run
 
@@ -164,11 +214,10 @@ class ContextModel:
                                       str(self.path))
         names = [i.name for i in session.get_inputs()]
 
-        def run(images: np.ndarray, scans: Optional[np.ndarray]) -> np.ndarray:
-            feed = {names[0]: images}
-            if scans is not None:
-                feed[names[1]] = scans
-            return np.asarray(session.run(None, feed)[0])
+        def run(feed: Dict[str, np.ndarray]) -> List[np.ndarray]:
+            if self.metadata.format_version < 2:  # version 1 named its inputs by position
+                feed = dict(zip(names, [feed[k] for k in INPUTS if k in feed]))
+            return [np.asarray(o) for o in session.run(None, feed)]
 
         self._run = run
 

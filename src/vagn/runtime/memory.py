@@ -1,0 +1,116 @@
+"""What the context predictor remembers: the embeddings of frames it saw a short distance of
+travel earlier.
+
+The context is where the robot stands, but the forward camera sees 0.7–3 m ahead; at a
+context's end the current frame alone cannot tell (the last frames of a cement stretch show the
+grass ahead). A memory network (`memory_m > 0` in the model's metadata) also takes the
+embedding of the frame from `memory_m` metres of travel back — distance along the odometry's
+path, so that it means the same at every speed.
+
+`FrameMemory` is the runtime's ring of (distance travelled, time, embedding). `past()` gives the
+embedding of the entry nearest to `memory_m` back, provided its distance back lies in the
+model's `memory_range_m` (the range it was trained on) and it is at most `max_age_s` old; an
+older entry means the robot stopped, turned on the spot or backed up, and what it saw then says
+little about where it is now. With no such entry the predictor runs as at the start: the current
+frame stands in for the past one (the network was trained that way too). Odometry that stops, or
+jumps back (a restarted EKF), empties the ring.
+
+`past_index` is the same choice over a recorded demo (training, `vagn predict`). This module is
+runtime code: Python 3.8 and numpy only.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Deque, NamedTuple, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+
+class MemorySettings(NamedTuple):
+    memory_m: float  #: 0: a single-frame model
+    range_m: Tuple[float, float]
+    max_age_s: float
+
+    @property
+    def enabled(self) -> bool:
+        return self.memory_m > 0
+
+
+def travelled_m(xy: np.ndarray) -> np.ndarray:
+    """The distance travelled along a path of N×2 positions (the odometry's), from 0."""
+    xy = np.asarray(xy, dtype=np.float64)
+    if len(xy) == 0:
+        return np.zeros(0)
+    step = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
+    return np.concatenate([[0.0], np.cumsum(step)])
+
+
+def usable(back_m: float, age_s: float, settings: MemorySettings) -> bool:
+    """Whether an entry `back_m` of travel and `age_s` seconds back may serve as the past."""
+    lo, hi = settings.range_m
+    return lo - 1e-9 <= back_m <= hi + 1e-9 and 0.0 <= age_s <= settings.max_age_s
+
+
+class FrameMemory:
+    """The runtime's ring of (travelled, time, embedding); see the module docstring."""
+
+    def __init__(self, settings: MemorySettings) -> None:
+        self.settings = settings
+        self._entries: Deque[Tuple[float, float, np.ndarray]] = deque()
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def past(self, travelled: Optional[float], stamp_s: float) -> Optional[np.ndarray]:
+        """The embedding to use as the past frame's at (travelled, stamp_s), or None (use the
+        current frame). None for `travelled` (no odometry) empties the ring."""
+        if travelled is None:
+            self.clear()
+            return None
+        if self._entries and travelled < self._entries[-1][0] - 1e-6:
+            self.clear()  # the odometry went back to an earlier distance: it restarted
+            return None
+        target = self.settings.memory_m
+        best, best_err = None, np.inf
+        for d, t, emb in self._entries:  # oldest first: `<=` keeps the newer of two as near
+            back = travelled - d
+            if usable(back, stamp_s - t, self.settings) and abs(back - target) <= best_err:
+                best, best_err = emb, abs(back - target)
+        return best
+
+    def add(self, travelled: Optional[float], stamp_s: float, embedding: np.ndarray) -> None:
+        """Remember a frame's embedding; entries no longer usable are dropped."""
+        if travelled is None:
+            return
+        self._entries.append((float(travelled), float(stamp_s),
+                              np.array(embedding, dtype=np.float32)))
+        hi = self.settings.range_m[1]
+        while self._entries and (travelled - self._entries[0][0] > hi + 1e-6
+                                 or stamp_s - self._entries[0][1] > self.settings.max_age_s):
+            self._entries.popleft()
+
+
+def past_index(travelled: Union[Sequence[float], np.ndarray],
+               stamp_s: Union[Sequence[float], np.ndarray], i: int, back_m: float,
+               settings: MemorySettings, candidates: Optional[Sequence[int]] = None) -> int:
+    """The recorded frame to use as frame i's past one, `back_m` of travel back: the one
+    nearest to that distance among `candidates` (default: all frames before i) that is usable
+    (`usable`, with its distance back; of two as near, the newer); -1 when there is none (use
+    frame i itself)."""
+    d = np.asarray(travelled, dtype=np.float64)
+    t = np.asarray(stamp_s, dtype=np.float64)
+    idx = np.arange(i) if candidates is None else np.asarray(candidates, dtype=np.int64)
+    idx = idx[idx < i]
+    if len(idx) == 0:
+        return -1
+    back = d[i] - d[idx]
+    lo, hi = settings.range_m
+    ok = (back >= lo - 1e-9) & (back <= hi + 1e-9) & (t[i] - t[idx] <= settings.max_age_s)
+    if not ok.any():
+        return -1
+    err = np.where(ok, np.abs(back - back_m), np.inf)
+    return int(idx[len(idx) - 1 - int(np.argmin(err[::-1]))])  # a tie: the newer frame
