@@ -249,9 +249,11 @@ context:                           # the context predictor (vagn train; the runt
     crop_px: 6
     shadow: 0.4                    # a random vertical band (shadow, sunlit wall) × 1 ± this
   rate_hz: 5.0                     # runtime: predictions per second (the paper's 5 Hz)
-  hysteresis_frames: 3             # M: a new context must win M consecutive predictions
+  hysteresis_frames: 3             # M: a marginal new context must win M consecutive predictions
   confidence_threshold: 0.6        # below it the predictor is unsure ...
   unsure_hold_s: 2.0               # ... and keeps the current set T s, then the default set
+  fast_confidence: 0.85            # from here on one prediction switches (between: 1/M … 1 of
+                                   # a switch each); null: always M frames (0.4 s at 5 Hz)
 
 runtime:                           # the robot node (vagn export writes it into the bundle)
   move_base: /move_base            # move_base's namespace: its planner and costmap servers

@@ -36,6 +36,9 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("planner:\n  trajectory_planner: {max_vel_x: 1.0}\n", "is a tuned parameter"),
         ("sim:\n  scan_rate_hz: 30\n", "multiple of sim.scan_rate_hz"),
         ("context:\n  scan_beams: 8\n", "context.scan_beams ≥ 16"),
+        ("context:\n  fast_confidence: 0.5\n", "context.fast_confidence must lie in"),
+        ("context:\n  fast_confidence: 1.5\n", "context.fast_confidence must lie in"),
+        ("context:\n  fast_confidnce: 0.9\n", "unknown key 'context.fast_confidnce'"),
         ("sim:\n  demonstrator: {speed_mps: {grass: -1}}\n", "must be positive"),
         ("sim:\n  odometry: {enable: true}\n", "unknown key 'sim.odometry.enable'"),
         ("sim:\n  odometry: {slip_std: -0.1}\n", "sim.odometry.slip_std must be in"),
@@ -81,3 +84,10 @@ def test_partial_config_keeps_defaults_and_overrides(tmp_path: Path) -> None:
     assert cfg2.topics.scan == "/front/scan" and cfg2.topics.odom == "/odometry/filtered"
     with pytest.raises(VagnError, match="config not found"):
         Config.from_yaml(tmp_path / "none.yaml")
+
+
+def test_a_null_fast_confidence_is_the_fixed_hysteresis(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("context:\n  fast_confidence: null\n")
+    assert Config.from_yaml(path).context.fast_confidence is None
+    assert Config().context.fast_confidence == 0.85

@@ -794,9 +794,18 @@ class ContextConfig:
     refit: bool = True  #: export a model trained again on every frame up to the best epoch
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     rate_hz: float = 5.0  #: runtime: predictions per second (the paper's 5 Hz)
-    hysteresis_frames: int = 3  #: M: a new context must win this many consecutive predictions
+    #: M: a marginal new context (confidence at the threshold) must win this many consecutive
+    #: predictions; a more confident one fewer (`fast_confidence`)
+    hysteresis_frames: int = 3
     confidence_threshold: float = 0.6  #: below it the predictor is unsure
     unsure_hold_s: float = 2.0  #: T: while unsure keep the current set this long, then defaults
+    #: from this confidence on one prediction of a new context switches to it; between the
+    #: threshold and it a prediction counts 1/M … 1 of a switch, linearly (`vagn.runtime.policy`).
+    #: On demos of unseen seeds the shipped models' predictions past a context change are
+    #: marginal for a frame or two, then near 1, while their wrong ones inside a segment are
+    #: marginal; 0.85 was chosen on seed 7 (0.8–0.85 best there, V and VG alike). None: the
+    #: fixed M-frame hysteresis ((M − 1) / rate_hz = 0.4 s on every switch)
+    fast_confidence: float | None = 0.85
 
     def validate(self, where: str) -> None:
         h, w = self.input_size
@@ -818,6 +827,11 @@ class ContextConfig:
                             "unsure_hold_s ≥ 0 are required")
         if not 0 <= self.confidence_threshold < 1:
             raise VagnError(f"{where}: context.confidence_threshold must lie in [0, 1)")
+        if self.fast_confidence is not None and not (
+                self.confidence_threshold < self.fast_confidence <= 1):
+            raise VagnError(f"{where}: context.fast_confidence must lie in "
+                            "(confidence_threshold, 1], or be null (the fixed M-frame "
+                            "hysteresis)")
 
 
 @dataclass(frozen=True)

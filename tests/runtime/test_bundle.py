@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import json
 import os
@@ -9,6 +10,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -346,3 +348,121 @@ def test_the_bundled_code_compiles_under_python_3_8(tp_library: Path, v_model: P
     done = subprocess.run([python, "-m", "py_compile", *files], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr
+
+
+# ------------------------------------------------------------------------------ the policy
+class _PolicyBeforeFastConfidence:
+    """The reference: the switching policy as it was before `fast_confidence` (a new context
+    wins after M consecutive confident predictions, whatever their confidence), kept here
+    slow and obvious to hold a bundle of that time to it."""
+
+    def __init__(self, m: int, threshold: float, hold_s: float) -> None:
+        self.m, self.threshold, self.hold_s = m, threshold, hold_s
+        self.active: str | None = None
+        self.candidate: str | None = None
+        self.wins = 0
+        self.unsure_since: float | None = None
+
+    def observe(self, predicted: str, confidence: float, t: float) -> str | None:
+        if confidence < self.threshold:
+            self.candidate, self.wins = None, 0
+            if self.unsure_since is None:
+                self.unsure_since = t
+            if self.active is not None and t - self.unsure_since > self.hold_s:
+                self.active = None
+            return self.active
+        self.unsure_since = None
+        if predicted == self.active:
+            self.candidate, self.wins = None, 0
+            return self.active
+        self.wins = self.wins + 1 if predicted == self.candidate else 1
+        self.candidate = predicted
+        if self.wins >= self.m:
+            self.active, self.candidate, self.wins = predicted, None, 0
+        return self.active
+
+
+def _without_fast_confidence(out: Path) -> None:
+    """Rewrite the bundle's runtime.yaml as an export before `fast_confidence` wrote it."""
+    runtime = _yaml(out / "runtime.yaml")
+    del runtime["policy"]["fast_confidence"]
+    (out / "runtime.yaml").write_text(yaml.safe_dump(runtime, sort_keys=False))
+    _rehash(out)
+
+
+def test_a_bundle_written_before_fast_confidence_loads_and_switches_as_it_did(
+        tp_library: Path, v_model: Path, tmp_path: Path) -> None:
+    from vagn.runtime.policy import ContextPolicy, PolicySettings
+
+    config = Config().with_overrides(context={"hysteresis_frames": 3, "unsure_hold_s": 1.0})
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", config).out
+    assert _yaml(out / "runtime.yaml")["policy"]["fast_confidence"] == 0.85
+    _without_fast_confidence(out)
+    check_bundle(out)
+    policy = load_bundle(out).settings.policy
+    assert policy == PolicySettings(rate_hz=5.0, hysteresis_frames=3, confidence_threshold=0.6,
+                                    unsure_hold_s=1.0, fast_confidence=None)
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        new, old = ContextPolicy(policy), _PolicyBeforeFastConfidence(3, 0.6, 1.0)
+        # runs of a context with random confidence, noise and unsure stretches between
+        t = 0.0
+        for _ in range(300):
+            name = str(rng.choice(["GO", "CO", "GH"], p=[0.6, 0.3, 0.1]) if trial % 2
+                       else ["GO", "CO"][int(t / 3.0) % 2])
+            confidence = float(rng.uniform(0.3, 1.0))
+            assert new.observe(name, confidence, t).context == old.observe(name, confidence, t)
+            t += 0.2
+
+
+def test_node_predict_and_evaluation_switch_with_the_same_settings(
+        tp_library: Path, v_model: Path, small_demo: Path, tmp_path: Path) -> None:
+    from vagn.context.core import active_at_rate, predict
+    from vagn.eval.methods import PredictorChoice, vagn_controller
+    from vagn.runtime.model_file import ContextModel
+    from vagn.runtime.policy import ContextPolicy, PolicySettings
+    from vagn.runtime.ros1_node import node_predictor
+
+    config = Config().with_overrides(context={"fast_confidence": 0.7, "hysteresis_frames": 4,
+                                              "unsure_hold_s": 1.5})
+    expected = PolicySettings(rate_hz=5.0, hysteresis_frames=4, confidence_threshold=0.6,
+                              unsure_hold_s=1.5, fast_confidence=0.7)
+    assert PolicySettings.from_context(config.context) == expected
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", config).out
+    bundle = load_bundle(out)
+    assert bundle.settings.policy == expected  # written and read back
+    readme = (out / "README.md").read_text()
+    assert "after one prediction with confidence ≥ 0.7" in readme and "up to 4" in readme
+    model = ContextModel(bundle.model_file("torch"))
+    # the node: the bundle's policy, at the rate it is told to predict at
+    assert node_predictor(model, bundle.settings, 5.0).policy.settings == expected
+    assert node_predictor(model, bundle.settings, 2.0).policy.settings == expected._replace(
+        rate_hz=2.0)
+    # the evaluation: the bundle's policy, asked at its rate
+    controller = vagn_controller(config, bundle, out / "model.pt", "VAGN-V")
+    chooser = controller.choose
+    assert isinstance(chooser, PredictorChoice) and chooser.policy == expected
+    assert controller.choose_period_s == pytest.approx(1.0 / expected.rate_hz)
+    # vagn predict: the config's, and the active set is that policy's on the predictions
+    result = predict(v_model, small_demo, config, tmp_path / "p.csv")
+    from vagn.ingest import Demo
+
+    time_s = np.asarray(Demo.load(small_demo).time_s)
+    names = [result.contexts[k] for k in result.predicted]
+    assert result.active == active_at_rate(ContextPolicy(expected), time_s, names,
+                                           result.confidence, expected.rate_hz)
+    fixed = dataclasses.replace(config, context=dataclasses.replace(
+        config.context, fast_confidence=None))
+    again = predict(v_model, small_demo, fixed, tmp_path / "p2.csv")
+    assert again.active == active_at_rate(ContextPolicy(expected._replace(
+        fast_confidence=None)), time_s, names, result.confidence, expected.rate_hz)
+
+
+def test_the_bundles_readme_says_which_hysteresis_it_runs() -> None:
+    from vagn.runtime.bundle_readme import _policy_lines
+
+    fixed = {"rate_hz": 5.0, "hysteresis_frames": 3, "confidence_threshold": 0.6,
+             "unsure_hold_s": 2.0}
+    assert "only after it wins 3 consecutive predictions" in _policy_lines(fixed)[0]
+    fast = _policy_lines({**fixed, "fast_confidence": 0.85})[0]
+    assert "after one prediction with confidence ≥ 0.85" in fast and "up to 3" in fast

@@ -35,7 +35,7 @@ from vagn.errors import VagnError
 from vagn.ingest import Demo
 from vagn.runtime.bundle import ParameterSet, export_bundle, load_bundle
 from vagn.runtime.model_file import ContextModel, ModelMetadata
-from vagn.runtime.predictor import ContextPredictor
+from vagn.runtime.predictor import ContextPredictor, PolicySettings
 from vagn.runtime.ros1_node import image_from_compressed, image_from_msg
 from vagn.runtime.switcher import Applier, ContextSwitcher
 from vagn.segment.segments import Segmentation
@@ -118,8 +118,11 @@ class Rig:
 
         self.applier = Applier({"planner": "/mb/planner", "inflation": "/mb/inflation"}, send,
                                min_interval_s, log, clock=self.clock)
-        predictor = ContextPredictor(self.model, hysteresis_frames=3, confidence_threshold=0.6,
-                                     unsure_hold_s=2.0)
+        # the fixed 3-frame hysteresis (fast_confidence null): these tests time the switcher
+        # and the applier, the policy's own timings are tests/runtime/test_predictor.py's
+        predictor = ContextPredictor(self.model, PolicySettings(
+            hysteresis_frames=3, confidence_threshold=0.6, unsure_hold_s=2.0,
+            fast_confidence=None))
         # 4 Hz predictions, 16 Hz frames: every time is a sum of binary fractions, exact
         self.switcher = ContextSwitcher(predictor, sets(), self.applier, rate_hz=4.0,
                                         image_timeout_s=1.0, log=log, clock=self.clock)
@@ -608,7 +611,7 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
         "what": "wall time from the arrival at the node of the camera frame that completes a "
                 "context switch to the moment both dynamic_reconfigure servers (planner and "
                 "inflation layer) hold the new set; first_frame_to_held includes the "
-                f"{bundle.settings.hysteresis_frames}-frame hysteresis at "
+                f"policy's wait, at most {bundle.settings.policy.hysteresis_frames} frames at "
                 f"{bundle.settings.rate_hz:g} Hz",
         "switches": latencies,
         "arrival_to_held_ms_mean": sum(arrival) / len(arrival),
@@ -625,5 +628,6 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
     # first frame, most of it the hysteresis), so that only a regression of an order of
     # magnitude fails, not a busy machine: a switch that takes a second is 1.5 m at 1.5 m/s.
     assert report["arrival_to_held_ms_max"] < MAX_SWITCH_MS, report
-    hysteresis_ms = 1000 * bundle.settings.hysteresis_frames / bundle.settings.rate_hz
+    # a switch waits at most M predictions, whatever their confidence
+    hysteresis_ms = 1000 * bundle.settings.policy.hysteresis_frames / bundle.settings.rate_hz
     assert report["first_frame_to_held_ms_max"] < hysteresis_ms + MAX_SWITCH_MS, report

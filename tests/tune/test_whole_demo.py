@@ -4,6 +4,7 @@ of a small demo in the world rebuilt from its scans."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -16,7 +17,7 @@ from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.eval.metrics import path_progress_m
 from vagn.ingest import Demo, ingest
-from vagn.runtime.predictor import ContextPolicy
+from vagn.runtime.policy import ContextPolicy, PolicySettings
 from vagn.segment.segments import Segmentation
 from vagn.sim.geometry import circle_clearance
 from vagn.sim.rebuilt import RebuiltWorld, build_world
@@ -136,12 +137,17 @@ def test_the_chooser_answers_the_default_set_for_a_context_without_one() -> None
 
 
 def test_the_policy_lag_reproduces_the_runtime_policy_with_a_perfect_classifier() -> None:
-    """The runtime policy fed the true context at the robot, slot by slot, and the chooser
-    delayed by `policy_lag_s` agree on every slot (segments longer than M slots)."""
-    for frames, rate_hz in ((3, 5.0), (1, 5.0), (4, 10.0)):
-        config = Config().with_overrides(context={"hysteresis_frames": frames,
-                                                  "rate_hz": rate_hz})
-        assert policy_lag_s(config) == pytest.approx((frames - 1) / rate_hz)
+    """The runtime policy fed the true context at the robot, slot by slot, with confidence 1,
+    and the chooser delayed by `policy_lag_s` agree on every slot (segments longer than M
+    slots): with the fixed M-frame hysteresis (fast_confidence null) and with the default
+    shortening one, where a perfect classifier switches on its first slot."""
+    for frames, rate_hz, fast, lag_s in ((3, 5.0, None, 0.4), (1, 5.0, None, 0.0),
+                                         (4, 10.0, None, 0.3), (3, 5.0, 0.85, 0.0),
+                                         (4, 10.0, 1.0, 0.0)):
+        base = Config()  # with_overrides cannot set a None
+        config = dataclasses.replace(base, context=dataclasses.replace(
+            base.context, hysteresis_frames=frames, rate_hz=rate_hz, fast_confidence=fast))
+        assert policy_lag_s(config) == pytest.approx(lag_s)
         x = np.arange(0.0, 12.0 + 1e-9, 0.05)
         labels = np.where(x < 3.0, 0, np.where(x < 7.3, 1, 2))
         path = DemoPath(np.column_stack([x, np.zeros_like(x)]), labels)
@@ -149,13 +155,13 @@ def test_the_policy_lag_reproduces_the_runtime_policy_with_a_perfect_classifier(
         chooser = LaggedContextChoice(path, names, frozenset(names), policy_lag_s(config),
                                       rate_hz)
         answers = drive_straight(chooser, 0.01, 0.5, 0.05, 22.0)
-        policy = ContextPolicy(frames, 0.6, 2.0)
+        policy = ContextPolicy(PolicySettings.from_context(config.context))
         period = 1.0 / rate_hz
         slots = [(t, a) for t, a in answers if abs(t / period - round(t / period)) < 1e-6]
         assert len(slots) > 100
         for t, a in slots:
             truth = names[int(path.label_at(0.01 + 0.5 * t))]
-            assert policy.observe(truth, 1.0, t).context == a, (frames, rate_hz, t)
+            assert policy.observe(truth, 1.0, t).context == a, (frames, rate_hz, fast, t)
 
 
 def test_a_negative_lag_is_refused() -> None:

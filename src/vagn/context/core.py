@@ -26,7 +26,7 @@ from vagn.context.export import export, metadata
 from vagn.context.train import EpochReport, confusion, fit, pick_device
 from vagn.errors import VagnError
 from vagn.runtime.model_file import MODALITIES, ContextModel, softmax
-from vagn.runtime.predictor import ContextPolicy
+from vagn.runtime.policy import ContextPolicy, PolicySettings
 from vagn.runtime.preprocess import images_to_input, scan_to_input
 
 
@@ -209,10 +209,9 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
         probs.append(softmax(model.logits(x, s)))
     p = np.concatenate(probs)
     predicted, confidence = p.argmax(axis=1), p.max(axis=1)
-    cfg = config.context
-    policy = ContextPolicy(cfg.hysteresis_frames, cfg.confidence_threshold, cfg.unsure_hold_s)
-    active = active_at_rate(policy, np.asarray(demo.time_s),
-                            [meta.contexts[k] for k in predicted], confidence, cfg.rate_hz)
+    settings = PolicySettings.from_context(config.context)
+    active = active_at_rate(ContextPolicy(settings), np.asarray(demo.time_s),
+                            [meta.contexts[k] for k in predicted], confidence, settings.rate_hz)
     agreement: float | None = None
     active_agreement: float | None = None
     recall: dict[str, float] = {}
@@ -239,9 +238,9 @@ def active_at_rate(policy: ContextPolicy, time_s: np.ndarray, predicted: Sequenc
                    confidence: np.ndarray, rate_hz: float) -> list[str]:
     """The runtime policy's active set ("default" or a context) at every recorded frame, run as
     the robot's node runs it: on the newest frame once its slot has come (slots `1 / rate_hz` s
-    apart), the decision holding until the next. Hysteresis counts predictions, so at the
-    paper's 5 Hz a new context wins (M − 1) / 5 s after it is first seen, whatever the
-    recording's frame rate."""
+    apart), the decision holding until the next. The policy counts predictions, not frames, so
+    at the paper's 5 Hz a marginal new context wins (M − 1) / 5 s after it is first seen, a
+    confident one at once, whatever the recording's frame rate."""
     period_s = 1.0 / rate_hz
     active, current, next_slot = [], "default", -np.inf
     for t, name, c in zip(time_s, predicted, confidence):

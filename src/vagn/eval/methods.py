@@ -35,7 +35,7 @@ from vagn.eval.closed_loop import (
     oracle_controller,
 )
 from vagn.runtime.bundle import Bundle
-from vagn.runtime.predictor import ContextPredictor
+from vagn.runtime.predictor import ContextPredictor, PolicySettings
 from vagn.sim.course import Course
 from vagn.sim.world import Observation
 
@@ -50,9 +50,9 @@ class PredictorChoice:
     """choose(): the runtime context predictor on the camera frame (and scan), as on the
     robot. Built lazily from the model file, so the controller pickles to worker processes."""
 
-    def __init__(self, model_file: Path, policy: Mapping[str, Any]) -> None:
+    def __init__(self, model_file: Path, policy: PolicySettings) -> None:
         self.model_file = Path(model_file)
-        self.policy = dict(policy)
+        self.policy = policy
         self._predictor: ContextPredictor | None = None
         self._active: str | None = None
 
@@ -69,7 +69,7 @@ class PredictorChoice:
 
     def __call__(self, observation: Observation, sim_time_s: float) -> str | None:
         if self._predictor is None:
-            self._predictor = ContextPredictor(str(self.model_file), **self.policy)
+            self._predictor = ContextPredictor(str(self.model_file), self.policy)
         if observation.image is None:  # no camera frame on this step: nothing new to judge
             return self._active
         scan = observation.scan_ranges_m if self._predictor.needs_scan else None
@@ -120,13 +120,11 @@ def bundle_sets(bundle: Bundle, controller_space_names: tuple[str, ...]) -> dict
 
 def vagn_controller(config: Config, bundle: Bundle, model_file: Path, name: str) -> PlannerController:
     """VAGN-V / VAGN-VG: the bundle's sets switched by its predictor, at the policy's rate."""
-    s = bundle.settings
-    policy = {"hysteresis_frames": s.hysteresis_frames,
-              "confidence_threshold": s.confidence_threshold, "unsure_hold_s": s.unsure_hold_s}
+    policy = bundle.settings.policy  # the bundle's, as the robot's node reads it
     probe = PlannerController(config)
     sets = bundle_sets(bundle, tuple(probe.space.names))
     return PlannerController(config, sets, PredictorChoice(model_file, policy),
-                             choose_rate_hz=s.rate_hz, needs_images=True, name=name)
+                             choose_rate_hz=policy.rate_hz, needs_images=True, name=name)
 
 
 def oracle(config: Config, bundle: Bundle, course: Course,

@@ -40,6 +40,7 @@ from vagn.errors import VagnError
 from vagn.runtime.bundle_readme import render
 from vagn.runtime.library_file import Number, RuntimeLibrary, load_library
 from vagn.runtime.parameter_sets import Clamp, ParameterSet
+from vagn.runtime.policy import PolicySettings
 from vagn.runtime.ros_params import (
     PLANNER_NAMESPACES,
     CfgParam,
@@ -112,11 +113,10 @@ class RuntimeSettings:
             topics = data["topics"]
             self.image_topic = str(topics["image"])
             self.scan_topic = str(topics["scan"])
-            policy = data["policy"]
-            self.rate_hz = float(policy["rate_hz"])
-            self.hysteresis_frames = int(policy["hysteresis_frames"])
-            self.confidence_threshold = float(policy["confidence_threshold"])
-            self.unsure_hold_s = float(policy["unsure_hold_s"])
+            # a bundle written before a policy key existed loads with the value that behaves
+            # as it did (`PolicySettings.from_yaml`)
+            self.policy = PolicySettings.from_yaml(data["policy"])
+            self.rate_hz = self.policy.rate_hz
             self.image_timeout_s = float(data["image_timeout_s"])
             self.min_reconfigure_interval_s = float(data["min_reconfigure_interval_s"])
             self.server_timeout_s = float(data["server_timeout_s"])
@@ -130,10 +130,12 @@ class RuntimeSettings:
             raise fail(f"missing or bad key ({err})") from None
         if self.planner not in PLANNER_NAMESPACES:
             raise fail(f"unknown planner '{self.planner}'")
-        if (self.rate_hz <= 0 or self.hysteresis_frames < 1 or self.unsure_hold_s < 0
-                or not 0 <= self.confidence_threshold < 1 or self.image_timeout_s <= 0
-                or self.min_reconfigure_interval_s < 0 or self.server_timeout_s <= 0):
-            raise fail("policy and timeouts out of range")
+        problem = self.policy.problem()
+        if problem is not None:
+            raise fail(f"policy: {problem}")
+        if (self.image_timeout_s <= 0 or self.min_reconfigure_interval_s < 0
+                or self.server_timeout_s <= 0):
+            raise fail("timeouts out of range")
         self.data = data
 
 
@@ -392,9 +394,7 @@ def _runtime_document(lib: RuntimeLibrary, config: Config, modality: str,
         "servers": {"planner": f"{mb}/{lib.namespace}",
                     "inflation": f"{mb}/local_costmap/{lib.inflation_layer}"},
         "topics": {"image": rt.image_topic, "scan": rt.scan_topic},
-        "policy": {"rate_hz": ctx.rate_hz, "hysteresis_frames": ctx.hysteresis_frames,
-                   "confidence_threshold": ctx.confidence_threshold,
-                   "unsure_hold_s": ctx.unsure_hold_s},
+        "policy": PolicySettings.from_context(ctx).to_yaml(),
         "image_timeout_s": rt.image_timeout_s,
         "min_reconfigure_interval_s": rt.min_reconfigure_interval_s,
         "server_timeout_s": rt.server_timeout_s,

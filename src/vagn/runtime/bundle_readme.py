@@ -118,8 +118,7 @@ def render(lib: RuntimeLibrary, meta: Any, sets: Dict[Optional[str], ParameterSe
     pol = rt["policy"]
     add("## What the node does\n")
     add(f"- Predicts at most {pol['rate_hz']:g} times a second, on the newest image.")
-    add(f"- Switches to a context only after it wins {pol['hysteresis_frames']} consecutive "
-        f"predictions with confidence ≥ {pol['confidence_threshold']:g}.")
+    out.extend(_policy_lines(pol))
     add(f"- When unsure, keeps the current set for {pol['unsure_hold_s']:g} s, then the "
         "default set.")
     add("- Falls back to the default set at once when no image"
@@ -151,3 +150,15 @@ def render(lib: RuntimeLibrary, meta: Any, sets: Dict[Optional[str], ParameterSe
         add(NO_DWB)
     add("")
     return "\n".join(out) + "\n"
+
+
+def _policy_lines(pol: Dict[str, Any]) -> List[str]:
+    """How runtime.yaml's `policy` switches, for the operator."""
+    m, threshold = pol["hysteresis_frames"], pol["confidence_threshold"]
+    fast = pol.get("fast_confidence")  # absent from bundles written before it existed
+    if fast is None:
+        return [f"- Switches to a context only after it wins {m} consecutive predictions "
+                f"with confidence ≥ {threshold:g}."]
+    return [f"- Switches to a context after one prediction with confidence ≥ {fast:g}; a less "
+            f"confident one (≥ {threshold:g}) needs more consecutive wins, up to {m} at "
+            f"{threshold:g} (each counts 1/{m} … 1 of a switch, linearly in its confidence)."]

@@ -1,102 +1,35 @@
-"""The runtime context predictor and its one switching policy.
+"""The runtime context predictor: a model file and the one switching policy.
 
-Every caller that switches parameters by context — the ROS1 node on the robot and the
-closed-loop evaluation in the simulator — goes through `ContextPredictor`, so both follow the
-same policy (`ContextPolicy`):
-
-* a prediction whose confidence (the top softmax probability) is below the threshold is
-  *unsure*; while unsure, the current context's parameters are kept for at most `unsure_hold_s`,
-  then the library's default set takes over;
-* a new context becomes active only after it wins `hysteresis_frames` consecutive confident
-  predictions (the first context too: until then the default set is active);
-* `fallback()` (images stopped, the model failed) returns to the default set at once.
+The ROS1 node on the robot and the closed-loop evaluation in the simulator go through
+`ContextPredictor`; it feeds each frame's most probable context and its confidence to
+`vagn.runtime.policy.ContextPolicy` (re-exported here, with `Decision` and `PolicySettings`),
+which `vagn predict` runs too. The policy's rules are in that module's docstring.
 
 `Decision.context` is the active parameter set: a context name, or None for the default set.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Union
+from typing import Optional, Union
 
 import numpy as np
 
 from vagn.runtime.model_file import ContextModel, softmax
+from vagn.runtime.policy import ContextPolicy, Decision, PolicySettings
 from vagn.runtime.preprocess import image_to_input, scan_to_input
 
-
-class Decision(NamedTuple):
-    context: Optional[str]  #: the active set: a context name, or None for the default set
-    predicted: str  #: this frame's most probable context
-    confidence: float  #: its probability
-    unsure: bool  #: confidence below the threshold
-    changed: bool  #: the active set changed with this frame
-    reason: str  #: why the active set is what it is (for logs)
-
-
-class ContextPolicy:
-    """Hysteresis and the unsure policy, on (predicted context, confidence, time) alone."""
-
-    def __init__(self, hysteresis_frames: int, confidence_threshold: float,
-                 unsure_hold_s: float) -> None:
-        self.hysteresis_frames = int(hysteresis_frames)
-        self.confidence_threshold = float(confidence_threshold)
-        self.unsure_hold_s = float(unsure_hold_s)
-        self.reset()
-
-    def reset(self) -> None:
-        self.active = None  # type: Optional[str]
-        self._candidate = None  # type: Optional[str]
-        self._wins = 0
-        self._unsure_since = None  # type: Optional[float]
-
-    def observe(self, predicted: str, confidence: float, stamp_s: float) -> Decision:
-        before = self.active
-        unsure = confidence < self.confidence_threshold
-        if unsure:
-            self._candidate, self._wins = None, 0
-            if self._unsure_since is None:
-                self._unsure_since = stamp_s
-            if self.active is None:
-                reason = "unsure: default set"
-            elif stamp_s - self._unsure_since > self.unsure_hold_s:
-                self.active = None
-                reason = f"unsure for more than {self.unsure_hold_s:g} s: default set"
-            else:
-                reason = f"unsure: keeping {self.active}"
-        else:
-            self._unsure_since = None
-            if predicted == self.active:
-                self._candidate, self._wins = None, 0
-                reason = "confirmed"
-            else:
-                if predicted == self._candidate:
-                    self._wins += 1
-                else:
-                    self._candidate, self._wins = predicted, 1
-                if self._wins >= self.hysteresis_frames:
-                    self.active = predicted
-                    self._candidate, self._wins = None, 0
-                    reason = f"{predicted} won {self.hysteresis_frames} frames"
-                else:
-                    reason = f"{predicted} pending ({self._wins}/{self.hysteresis_frames})"
-        return Decision(self.active, predicted, float(confidence), unsure,
-                        self.active != before, reason)
-
-    def fallback(self, reason: str) -> Decision:
-        """Back to the default set now (no images, a failed model)."""
-        before = self.active
-        self.reset()
-        return Decision(None, "", 0.0, True, before is not None, reason)
+__all__ = ["ContextPolicy", "ContextPredictor", "Decision", "PolicySettings"]
 
 
 class ContextPredictor:
     """A model file plus the policy: raw camera frames (and scans) in, decisions out."""
 
-    def __init__(self, model: Union[ContextModel, str], hysteresis_frames: int = 3,
-                 confidence_threshold: float = 0.6, unsure_hold_s: float = 2.0) -> None:
+    def __init__(self, model: Union[ContextModel, str],
+                 policy: Optional[PolicySettings] = None) -> None:
         self.model = model if isinstance(model, ContextModel) else ContextModel(model)
         self.metadata = self.model.metadata
-        self.policy = ContextPolicy(hysteresis_frames, confidence_threshold, unsure_hold_s)
+        # None: the config's defaults
+        self.policy = ContextPolicy(PolicySettings() if policy is None else policy)
 
     @property
     def needs_scan(self) -> bool:

@@ -30,11 +30,16 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from vagn.errors import VagnError
+
+if TYPE_CHECKING:
+    from vagn.runtime.bundle import RuntimeSettings
+    from vagn.runtime.model_file import ContextModel
+    from vagn.runtime.predictor import ContextPredictor
 
 NODE_NAME = "vagn_context"
 ROS_PYTHON_DIRS = ("/opt/ros/noetic/lib/python3/dist-packages", "/usr/lib/python3/dist-packages")
@@ -135,6 +140,15 @@ class ReconfigureLink:
             self.client = None
 
 
+def node_predictor(model: ContextModel, settings: RuntimeSettings,
+                   rate_hz: float) -> ContextPredictor:
+    """The node's ContextPredictor: the model with the bundle's policy (`settings`: its
+    RuntimeSettings), at the rate the node predicts (`~rate_hz` may override runtime.yaml's)."""
+    from vagn.runtime.predictor import ContextPredictor
+
+    return ContextPredictor(model, settings.policy._replace(rate_hz=float(rate_hz)))
+
+
 def _parse(argv: List[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="vagn-ros1-node", description=__doc__.split("\n")[0])
     parser.add_argument("bundle", type=Path, help="the bundle directory (vagn export)")
@@ -155,7 +169,6 @@ def main(argv: Optional[List[str]] = None) -> int:
 def _run(argv: List[str]) -> int:
     from vagn.runtime.bundle import load_bundle
     from vagn.runtime.model_file import ContextModel
-    from vagn.runtime.predictor import ContextPredictor
     from vagn.runtime.switcher import Applier, ContextSwitcher
 
     args = _parse([a for a in argv[1:] if ":=" not in a])  # name:=value is ROS's (remaps)
@@ -177,8 +190,7 @@ def _run(argv: List[str]) -> int:
 
     model_path = bundle.model_file(backend)
     model = ContextModel(model_path)
-    predictor = ContextPredictor(model, st.hysteresis_frames, st.confidence_threshold,
-                                 st.unsure_hold_s)
+    predictor = node_predictor(model, st, rate_hz)
     h, w = model.metadata.input_size
     try:  # load and warm up: a model that cannot run a blank frame is refused at the start
         predictor.probabilities(np.zeros((h, w, 3), np.uint8), "rgb8",

@@ -17,16 +17,20 @@ policy's rate (`context.rate_hz`) and answers the context where the robot was `l
 context without a set drives the default set, and so does the start, until `lag_s` has passed
 (the runtime policy too starts on the default set until the first context has won its frames).
 
-**The lag** (`policy_lag_s`) is the runtime switching policy's (`vagn.runtime.predictor.
-ContextPolicy`) with a perfect classifier: a new context becomes active on the
-`hysteresis_frames`-th consecutive prediction of it, predictions `1 / rate_hz` apart, so it
-switches (hysteresis_frames − 1) / rate_hz after its first prediction, and that first prediction
-comes 0 … 1 / rate_hz after the robot crossed into the segment (the next slot). The chooser,
-asked at the same slots and delayed by (M − 1) / rate_hz, switches on exactly the slot the policy
-would: at the paper's 5 Hz and M = 3, 0.4 s delay, 0.4 … 0.6 s after the crossing. It is the
-policy's lag, not a classifier's: a model that needs frames to see a new context adds its own.
-(A segment shorter than M slots is the one difference: the policy never activates it, this
-chooser does for its length.)
+**The lag** (`policy_lag_s`) is the runtime switching policy's (`vagn.runtime.policy.
+ContextPolicy`, built from `PolicySettings.from_context(config.context)`) with a perfect
+classifier, one whose every prediction is the context at the robot with confidence 1: a new
+context becomes active on its `frames_to_switch(1.0)`-th consecutive prediction (F: 1 with
+`context.fast_confidence` set, the default; `hysteresis_frames` without it), predictions
+`1 / rate_hz` apart, so it switches (F − 1) / rate_hz after its first prediction, and that first
+prediction comes 0 … 1 / rate_hz after the robot crossed into the segment (the next slot). The
+chooser, asked at the same slots and delayed by (F − 1) / rate_hz, switches on exactly the slot
+the policy would: at the paper's 5 Hz, no delay beyond the slot (0 … 0.2 s after the crossing);
+with the fixed M = 3 hysteresis 0.4 s (0.4 … 0.6 s). It is the policy's lag, not a
+classifier's: a model whose predictions past a change are marginal adds its own (measured with
+the shipped models on demos of unseen seeds: a mean 0.12–0.23 s from the crossing to the switch
+with `fast_confidence` 0.85, 0.36–0.55 s with the fixed hysteresis). (A segment shorter than F
+slots is the one difference: the policy never activates it, this chooser does for its length.)
 
 **The figures** (`WholeDemoDrive`), on the planner-rate samples of the drive (`Rollout`) and of
 the demo, in the world's frame: the outcome and duration; the Hausdorff distance between the
@@ -56,6 +60,7 @@ from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.eval.closed_loop import DEFAULT_SET, PlannerController
 from vagn.eval.metrics import arc_length_m, demo_speed_at, hausdorff_m
+from vagn.runtime.policy import PolicySettings
 from vagn.sim import occupancy as oc
 from vagn.sim.geometry import circle_clearance
 from vagn.sim.rebuilt import RebuiltWorld, Rollout, demo_poses, drive
@@ -83,11 +88,12 @@ _EPS_S = 1e-6
 
 
 def policy_lag_s(config: Config) -> float:
-    """The runtime switching policy's lag with a perfect classifier, beyond the wait for the
-    next prediction slot: (hysteresis_frames − 1) / rate_hz (see the module docstring). Asked
-    at `rate_hz`, a chooser delayed by it switches on the slot the policy would."""
-    c = config.context
-    return (c.hysteresis_frames - 1) / c.rate_hz
+    """The runtime switching policy's lag with a perfect classifier (confidence 1), beyond the
+    wait for the next prediction slot: (frames_to_switch(1.0) − 1) / rate_hz (see the module
+    docstring). Asked at `rate_hz`, a chooser delayed by it switches on the slot the policy
+    would."""
+    settings = PolicySettings.from_context(config.context)
+    return (settings.frames_to_switch(1.0) - 1) / settings.rate_hz
 
 
 def whole_demo_time_limit_s(demo_duration_s: float) -> float:
