@@ -830,7 +830,8 @@ class ContextConfig:
         if self.fast_confidence is not None and not (
                 self.confidence_threshold < self.fast_confidence <= 1):
             raise VagnError(f"{where}: context.fast_confidence must lie in "
-                            "(confidence_threshold, 1], or be null (the fixed M-frame "
+                            f"(confidence_threshold, 1] = ({self.confidence_threshold:g}, 1], "
+                            f"got {self.fast_confidence:g}; or be null (the fixed M-frame "
                             "hysteresis)")
 
 
