@@ -27,7 +27,7 @@ from vagn.context.train import EpochReport, confusion, fit, memory_settings, pic
 from vagn.errors import VagnError
 from vagn.runtime.memory import FrameMemory, travelled_m
 from vagn.runtime.model_file import MODALITIES, ContextModel, softmax
-from vagn.runtime.predictor import ContextPolicy
+from vagn.runtime.policy import ContextPolicy, PolicySettings
 from vagn.runtime.preprocess import images_to_input, scan_to_input
 
 
@@ -200,13 +200,12 @@ def _predict_demo(model: ContextModel, demo_dir: Path, config: Config, out: Path
                             f"({', '.join(meta.contexts)})")
         labels = np.asarray([meta.contexts.index(names[i])
                              for i in seg.labels(demo.stamp_ns, where=str(seg_file))])
-    cfg = config.context
+    settings = PolicySettings.from_context(config.context)
     p = demo_probabilities(model, raw, np.asarray(demo.scan_ranges), np.asarray(demo.time_s),
-                           travelled_m(np.asarray(demo.pose)[:, :2]), cfg.rate_hz)
+                           travelled_m(np.asarray(demo.pose)[:, :2]), settings.rate_hz)
     predicted, confidence = p.argmax(axis=1), p.max(axis=1)
-    policy = ContextPolicy(cfg.hysteresis_frames, cfg.confidence_threshold, cfg.unsure_hold_s)
-    active = active_at_rate(policy, np.asarray(demo.time_s),
-                            [meta.contexts[k] for k in predicted], confidence, cfg.rate_hz)
+    active = active_at_rate(ContextPolicy(settings), np.asarray(demo.time_s),
+                            [meta.contexts[k] for k in predicted], confidence, settings.rate_hz)
     agreement: float | None = None
     active_agreement: float | None = None
     recall: dict[str, float] = {}
@@ -282,9 +281,9 @@ def active_at_rate(policy: ContextPolicy, time_s: np.ndarray, predicted: Sequenc
                    confidence: np.ndarray, rate_hz: float) -> list[str]:
     """The runtime policy's active set ("default" or a context) at every recorded frame, run as
     the robot's node runs it: on the newest frame once its slot has come (slots `1 / rate_hz` s
-    apart), the decision holding until the next. Hysteresis counts predictions, so at the
-    paper's 5 Hz a new context wins (M − 1) / 5 s after it is first seen, whatever the
-    recording's frame rate."""
+    apart), the decision holding until the next. The policy counts predictions, not frames, so
+    at the paper's 5 Hz a marginal new context wins (M − 1) / 5 s after it is first seen, a
+    confident one at once, whatever the recording's frame rate."""
     active, current = [], "default"
     for t, name, c, slot in zip(time_s, predicted, confidence, rate_slots(time_s, rate_hz)):
         if slot:
