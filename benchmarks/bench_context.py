@@ -11,7 +11,10 @@ for the ONNX file (onnxruntime, what the robot runs) and the TorchScript file. T
 does the same work with the same network called eagerly in torch: the same preprocessing
 (`vagn.runtime.preprocess`, the frame resized in the timed path), the network, softmax. Both
 sides: the best of `TIMINGS` timings of `RUNS` frames each.
-`context_latency_ms_vg_256x320`: the same at the paper's input size (untrained weights: latency
+Memory models (the default) are timed as the robot runs them, each frame with a past frame's
+embedding from the predictor's memory; `context_latency_ms_vg_single` is the paper's
+single-frame VG at the default input size (untrained weights), for comparison.
+`context_latency_ms_vg_256x320`: a single-frame VG at the paper's input size (untrained weights: latency
 does not depend on them). The frame is 480×600, a 480-row camera at the models' 4:5 aspect
 (a 480×640 frame is 3:4, which vagn refuses for a 4:5 model rather than distort it). Target:
 ≤ 5 ms per frame (the paper runs the predictor at 5 Hz, i.e. a 200 ms budget).
@@ -47,10 +50,20 @@ TIMINGS = 30  #: best of this many
 
 
 def latency_ms(model_file: Path, image: np.ndarray, scan: np.ndarray) -> float:
+    """A memory model's frames come with odometry, 0.3 m and 0.2 s apart (1.5 m/s at 5 Hz), so
+    each but the first few is judged with a past frame from its memory, as on the robot."""
     predictor = ContextPredictor(str(model_file))
-    predictor.probabilities(image, "bgr8", scan)  # warm-up
-    return best_of(TIMINGS, lambda: [predictor.probabilities(image, "bgr8", scan)
-                                     for _ in range(RUNS)]) / RUNS * 1e3
+    clock = {"n": 0}
+
+    def one() -> np.ndarray:
+        clock["n"] += 1
+        return predictor.probabilities(image, "bgr8", scan, stamp_s=0.2 * clock["n"],
+                                       travelled_m=0.3 * clock["n"])
+
+    for _ in range(5):  # warm-up, and the memory filled
+        one()
+    assert predictor.used_past or not predictor.has_memory
+    return best_of(TIMINGS, lambda: [one() for _ in range(RUNS)]) / RUNS * 1e3
 
 
 def eager_ms(network: torch.nn.Module, model_file: Path, image: np.ndarray,
@@ -59,12 +72,17 @@ def eager_ms(network: torch.nn.Module, model_file: Path, image: np.ndarray,
     file's input size and scan settings) of the same raw frame and scan, the network, softmax."""
     meta = ContextModel(str(model_file)).metadata
 
+    past = (torch.zeros(1, meta.embedding_size), torch.ones(1, 1))
+
     def frame() -> np.ndarray:
         args = [torch.from_numpy(image_to_input(image, "bgr8", meta.input_size)[None])]
         if meta.modality == "vg":
             args.append(torch.from_numpy(scan_to_input(
                 scan, meta.scan_beams, meta.scan_clip_m, meta.scan_beams_in)[None]))
-        return softmax(network(*args).numpy())[0]
+        if meta.memory.enabled:  # with a past frame's embedding given
+            args += past
+        out = network(*args)
+        return softmax((out[0] if isinstance(out, tuple) else out).numpy())[0]
 
     with torch.no_grad():
         frame()
@@ -114,6 +132,19 @@ def main() -> None:
             figure(f"context_latency_ms_{modality}_torchscript",
                    latency_ms(result.model_path, image, scan), "ms", baseline=base,
                    note=f"TorchScript: {note}")
+        # the paper's single-frame VG at the default input size (untrained: latency does not
+        # depend on the weights), beside the memory model's
+        hw = tuple(config.context.input_size)
+        net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
+        meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", hw, (0.5,) * 3, (0.25,) * 3,
+                        180, 720, 5.0, {"note": "untrained, for latency"})
+        x = rng.uniform(0, 1, (2, 3, *hw)).astype(np.float32)
+        s = rng.uniform(0, 1, (2, 180)).astype(np.float32)
+        export(net, meta, root / "single.pt", root / "single.onnx", x, s)
+        figure("context_latency_ms_vg_single", latency_ms(root / "single.onnx", image, scan),
+               "ms", baseline=eager_ms(net, root / "single.onnx", image, scan),
+               note=f"ONNX, an untrained single-frame VG (memory_m 0) at {hw[0]}×{hw[1]}; "
+                    f"baseline: the same preprocessing, the network eagerly in torch; 1 thread")
         hw = (256, 320)
         net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
         meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", hw, (0.5,) * 3, (0.25,) * 3,

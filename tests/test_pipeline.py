@@ -38,7 +38,7 @@ def _setup(tmp: Path, seed: int = 0) -> Path:
     # max_vel_x 0.23 m/s, and both VAGN-oracle trials ran out of time there)
     pipeline.write_text(yaml.safe_dump({
         "out": "run", "config": "config.yaml", "course": "straight.yaml", "seed": seed,
-        "workers": 2, "budget": 48, "epochs": 3, "trials": 2,
+        "workers": 2, "budget": 48, "epochs": 3, "trials": 2, "full": True,
         "generalisation": {"course": "straight.yaml", "trials": 1},
     }))
     return pipeline
@@ -58,8 +58,14 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     doc = json.loads((report / "metrics.json").read_text())
     assert doc["course"] == "straight" and doc["trials"] == 2
     methods = doc["methods"]
+    # the full pipeline: every row, the Eq. 1 library's and the single-frame predictors' too
     assert set(methods) == {"DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG",
-                            "single-theta", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1"}
+                            "single-theta", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1",
+                            "VAGN-V-eq1", "VAGN-V-single", "VAGN-VG-single"}
+    from vagn.runtime.model_file import ContextModel
+
+    assert ContextModel(result.out / "model_vg.onnx").memory.enabled
+    assert not ContextModel(result.out / "model_vg_single.onnx").memory.enabled
     for name, m in methods.items():
         assert 0.0 <= m["success_rate"] <= 1.0, name
         if m["n_success"]:
@@ -81,7 +87,8 @@ def test_the_pipeline_runs_every_stage_and_reports(tmp_path: Path) -> None:
     assert shown["GH"] == pytest.approx(demonstrator.clearance_m["hostile"], abs=0.05)
     assert shown["CN"] == pytest.approx(demonstrator.clearance_m["nonhostile"], abs=0.05)
     # move_base with the default set gets through this easy course, and so does every VAGN row.
-    for name in ("DWA", "VAGN-V", "VAGN-VG", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1"):
+    for name in ("DWA", "VAGN-V", "VAGN-VG", "VAGN-oracle", "VAGN-VG-eq1", "VAGN-oracle-eq1",
+                 "VAGN-V-single", "VAGN-VG-single"):
         assert methods[name]["success_rate"] == 1.0, name
     # The demonstrator drives open grass at 0.6 m/s and open cement at 1.4 m/s, above the
     # default set's max_vel_x (0.5); on open ground the planner drives at max_vel_x, so tuning

@@ -556,6 +556,16 @@ def evaluate(
         Optional[Path],  # noqa: UP045
         typer.Option("--bundle-v-eq1", help="the V bundle of the Eq. 1 library (VAGN-V-eq1)"),
     ] = None,
+    bundle_vg_single: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-vg-single", help="a bundle of the single-frame VG predictor "
+                     "(context.memory_m 0: VAGN-VG-single)"),
+    ] = None,
+    bundle_v_single: Annotated[
+        Optional[Path],  # noqa: UP045
+        typer.Option("--bundle-v-single", help="a bundle of the single-frame V predictor "
+                     "(VAGN-V-single)"),
+    ] = None,
     single_theta: Annotated[
         Optional[Path],  # noqa: UP045
         typer.Option("--single-theta", help="library with one set over the whole demo"),
@@ -575,7 +585,7 @@ def evaluate(
     methods: Annotated[
         Optional[str],  # noqa: UP045
         typer.Option("--methods", help="comma-separated subset (default: all eight, and the "
-                     "-eq1 rows of the Eq. 1 bundles given)"),
+                     "-eq1 and -single rows of the bundles given)"),
     ] = None,
     workers: Annotated[int, typer.Option("--workers", "-j")] = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -604,7 +614,9 @@ def evaluate(
                               bundle_vg=bundle_vg, single_theta=single_theta, course=course,
                               trials=trials, seed=seed, workers=workers, methods=chosen,
                               progress=report, demonstrator_seed=demonstrator_seed,
-                              bundle_v_eq1=bundle_v_eq1, bundle_vg_eq1=bundle_vg_eq1)
+                              bundle_v_eq1=bundle_v_eq1, bundle_vg_eq1=bundle_vg_eq1,
+                              bundle_v_single=bundle_v_single,
+                              bundle_vg_single=bundle_vg_single)
     out_console.print((out / "tables.md").read_text(), highlight=False, markup=False)
     out_console.print(f"report: {result.out} ({result.wall_s:.0f} s)", highlight=False)
 

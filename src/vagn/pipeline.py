@@ -26,11 +26,14 @@ The pipeline file (every key optional; unknown keys are errors)::
     trials: 10
     generalisation: {course: configs/courses/l_course.yaml, trials: 10}   # or null
     closed_loop: true                  # tune: refine the sets in closed loop (false: Eq. 1)
-    full: false                        # evaluate VAGN-V-eq1 too (a second Eq. 1 bundle)
+    full: false                        # VAGN-V-eq1 too, and the single-frame predictors
 
 With `closed_loop`, tune writes the refined `library.yaml` and the Eq. 1 `library_eq1.yaml`;
 export makes the Eq. 1 VG bundle (`bundle-eq1`) beside the refined ones; the evaluation adds
 the rows VAGN-VG-eq1 and VAGN-oracle-eq1 (and, `full`, VAGN-V-eq1 from `bundle-v-eq1`).
+The predictors are the memory networks (`context.memory_m`); `full` also trains the paper's
+single-frame ones (`model_{v,vg}_single.pt`, bundles `bundle-{v,vg}-single` with the refined
+library) and evaluates them beside them (VAGN-V-single, VAGN-VG-single).
 single-θ stays the Eq. 1 set over the whole demonstration, as the paper's baseline.
 """
 
@@ -240,12 +243,17 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
                                demo / "manifest.json", demo / "segments.yaml"), libraries, tune)
 
     models = {m: out / f"model_{m}.pt" for m in ("v", "vg")}
+    if p.full:  # the paper's single-frame predictors beside the memory ones
+        models.update({f"{m}-single": out / f"model_{m}_single.pt" for m in ("v", "vg")})
+    single_frame = config.with_overrides(context={"memory_m": 0.0})
 
     def train() -> None:
         from vagn.context.core import train as run
 
-        for modality, path in models.items():
-            run(demo, path, config, modality, epochs=p.epochs, seed=p.seed)
+        for key, path in models.items():
+            modality, _, kind = key.partition("-")
+            run(demo, path, single_frame if kind == "single" else config, modality,
+                epochs=p.epochs, seed=p.seed)
 
     stages.run("train", _digest("train", cfg_key, p.seed, p.epochs, demo / "manifest.json",
                                 demo / "segments.yaml"), list(models.values()), train)
@@ -259,6 +267,10 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
         if p.full:
             bundles["v-eq1"] = out / "bundle-v-eq1"
             made["v-eq1"] = ("v", library_eq1)
+    if p.full:
+        for modality in ("v", "vg"):
+            bundles[f"{modality}-single"] = out / f"bundle-{modality}-single"
+            made[f"{modality}-single"] = (f"{modality}-single", library)
 
     def export() -> None:
         from vagn.runtime.bundle import export_bundle
@@ -289,7 +301,8 @@ def run_pipeline(pipeline_file: Path, log: Log = print) -> PipelineResult:
                 single_theta=single, course=c, trials=n, seed=p.seed, workers=p.workers,
                 baselines_dir=out / "baselines", e2e_epochs=p.epochs,
                 demonstrator_seed=demonstrator_seed, bundle_vg_eq1=bundles.get("vg-eq1"),
-                bundle_v_eq1=bundles.get("v-eq1"))
+                bundle_v_eq1=bundles.get("v-eq1"), bundle_vg_single=bundles.get("vg-single"),
+                bundle_v_single=bundles.get("v-single"))
 
     stages.run("evaluate", _digest("evaluate", cfg_key, p.seed, p.trials, p.epochs,
                                    str(p.generalisation), course, demo / "manifest.json",

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.sim.courses import default_demo
@@ -56,9 +57,12 @@ from vagn.config import Config
 from vagn.context import predict, train
 
 pytestmark = pytest.mark.slow
-VAL_ACCURACY = {"v": 0.85, "vg": 0.95}  # measured: see the module docstring
-AGREEMENT_OTHER_SEED = {"v": 0.86, "vg": 0.94}
-RECALL_OTHER_SEED = 0.8
+#: the issue's targets for the memory predictors (the defaults), on a demo of another seed
+VAL_ACCURACY = {"v": 0.85, "vg": 0.95}  # the held-out model's (single-frame measurements above)
+AGREEMENT_OTHER_SEED = {"v": 0.90, "vg": 0.95}
+RECALL_OTHER_SEED = 0.90  # VG, every context
+ACTIVE_AGREEMENT = 0.95  # VG: the policy's active set against the ground truth
+SWITCHES_PER_FRAME = 1 / 200  # beyond one switch per context change (and the first)
 
 
 @pytest.fixture(scope="module")
@@ -71,14 +75,27 @@ def demos(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 def test_validation_accuracy_and_recall_on_another_seed(demos, modality: str,
                                                         tmp_path: Path) -> None:
     demo, other = demos
-    config = Config() if modality == "vg" else Config().with_overrides(context={"refit": False})
+    config = Config()
+    assert config.context.memory_m > 0  # the default predictor has memory
     result = train(demo, tmp_path / f"{modality}.pt", config, modality, seed=0)
     assert result.contexts == ("GO", "CO", "GH", "GN", "CH", "CN")
     assert result.val_accuracy >= VAL_ACCURACY[modality], result.confusion
-    pred = predict(result.onnx_path, other, Config(), tmp_path / "p.csv")
-    assert pred.agreement is not None
+    pred = predict(result.onnx_path, other, config, tmp_path / "p.csv")
+    assert pred.agreement is not None and pred.active_agreement is not None
+    active = np.asarray(pred.active)
+    switches = int((active[1:] != active[:-1]).sum()) + int(active[0] != "default")
+    labels = np.asarray([result.contexts.index(c) for c in _labels(tmp_path / "p.csv")])
+    changes = int((labels[1:] != labels[:-1]).sum()) + 1  # and the first: default → a context
     print(f"{modality}: val {result.val_accuracy:.3f}; seed 7 agreement {pred.agreement:.3f}, "
-          f"recall {pred.recall}")
+          f"recall {pred.recall}; active {pred.active_agreement:.3f}, {switches} switches "
+          f"for {changes - 1} changes")
     assert pred.agreement >= AGREEMENT_OTHER_SEED[modality], pred.recall
     if modality == "vg":
         assert min(pred.recall.values()) >= RECALL_OTHER_SEED, pred.recall
+        assert pred.active_agreement >= ACTIVE_AGREEMENT, pred.active_recall
+        assert switches <= changes + len(active) * SWITCHES_PER_FRAME, switches
+
+
+def _labels(csv_path: Path) -> list[str]:
+    rows = csv_path.read_text().splitlines()
+    return [r.split(",")[-1] for r in rows[1:]]

@@ -120,10 +120,15 @@ def test_the_eq1_rows_come_with_their_bundles(tmp_path: Path) -> None:
                                                                  "VAGN-oracle-eq1")
     assert default_methods(tmp_path, tmp_path)[-3:] == ("VAGN-V-eq1", "VAGN-VG-eq1",
                                                         "VAGN-oracle-eq1")
+    assert default_methods(bundle_vg_single=tmp_path) == METHODS + ("VAGN-VG-single",)
+    assert default_methods(bundle_v_single=tmp_path, bundle_vg_single=tmp_path)[-2:] == (
+        "VAGN-V-single", "VAGN-VG-single")
 
 
 @pytest.mark.parametrize("method, flag", [("VAGN-VG-eq1", "--bundle-vg-eq1"),
-                                          ("VAGN-oracle-eq1", "--bundle-vg-eq1")])
+                                          ("VAGN-oracle-eq1", "--bundle-vg-eq1"),
+                                          ("VAGN-VG-single", "--bundle-vg-single"),
+                                          ("VAGN-V-single", "--bundle-v-single")])
 def test_an_eq1_row_without_its_bundle_is_refused(small_demo: Path, tmp_path: Path,
                                                   method: str, flag: str) -> None:
     with pytest.raises(VagnError, match=flag):

@@ -92,7 +92,8 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
              methods: Sequence[str] | None = None, baselines_dir: Path | None = None,
              e2e_epochs: int | None = None, progress: Progress | None = None,
              demonstrator_seed: int | None = None, bundle_v_eq1: Path | None = None,
-             bundle_vg_eq1: Path | None = None) -> EvaluationResult:
+             bundle_vg_eq1: Path | None = None, bundle_v_single: Path | None = None,
+             bundle_vg_single: Path | None = None) -> EvaluationResult:
     """Run `trials` trials of every method in `methods` and write the report into `out`.
 
     The demonstration compared against is the demo, which must have been recorded on `course`
@@ -100,10 +101,12 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
     `demonstrator_seed`, the simulator's demonstrator on `course` (another course than the
     demo's: generalisation; or any course for a real robot's demo, where `course` is then
     required): `vagn.eval.provenance.evaluation_course`. `methods` None: the eight of
-    `METHODS`, and the Eq. 1 rows (`EQ1_METHODS`) whose bundles `bundle_*_eq1` are given."""
+    `METHODS`, the Eq. 1 rows (`EQ1_METHODS`) whose bundles `bundle_*_eq1` are given, and the
+    single-frame predictors' rows (`SINGLE_FRAME_METHODS`) whose `bundle_*_single` are."""
     started = time.perf_counter()
     if methods is None:
-        methods = default_methods(bundle_v_eq1, bundle_vg_eq1)
+        methods = default_methods(bundle_v_eq1, bundle_vg_eq1, bundle_v_single,
+                                  bundle_vg_single)
     unknown = [x for x in methods if x not in m.ALL_METHODS]
     if unknown:
         raise VagnError(f"unknown method '{unknown[0]}' (known: {', '.join(m.ALL_METHODS)})")
@@ -123,7 +126,9 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
                      else demonstration_trial(the_course, config, demonstrator_seed))
     controllers = _controllers(methods, config, the_course, demo_dir,
                                {"VAGN-V": bundle_v, "VAGN-VG": bundle_vg,
-                                "VAGN-V-eq1": bundle_v_eq1, "VAGN-VG-eq1": bundle_vg_eq1},
+                                "VAGN-V-eq1": bundle_v_eq1, "VAGN-VG-eq1": bundle_vg_eq1,
+                                "VAGN-V-single": bundle_v_single,
+                                "VAGN-VG-single": bundle_vg_single},
                                single_theta, baselines_dir or out.parent / "baselines", seed,
                                e2e_epochs)
     limit = default_time_limit_s(demonstration)
@@ -158,9 +163,11 @@ def evaluate(demo_dir: Path, out: Path, config: Config, *, bundle_v: Path | None
     return result
 
 
-def default_methods(bundle_v_eq1: Path | None = None,
-                    bundle_vg_eq1: Path | None = None) -> tuple[str, ...]:
-    """The eight methods, and the Eq. 1 rows of the Eq. 1 bundles given."""
+def default_methods(bundle_v_eq1: Path | None = None, bundle_vg_eq1: Path | None = None,
+                    bundle_v_single: Path | None = None,
+                    bundle_vg_single: Path | None = None) -> tuple[str, ...]:
+    """The eight methods, the Eq. 1 rows of the Eq. 1 bundles given and the single-frame
+    predictors' rows of theirs."""
     extra = []
     if bundle_v_eq1 is not None:
         extra.append("VAGN-V-eq1")
@@ -168,6 +175,10 @@ def default_methods(bundle_v_eq1: Path | None = None,
         extra.append("VAGN-VG-eq1")
     if extra:
         extra.append("VAGN-oracle-eq1")
+    for name, bundle in (("VAGN-V-single", bundle_v_single),
+                         ("VAGN-VG-single", bundle_vg_single)):
+        if bundle is not None:
+            extra.append(name)
     return m.METHODS + tuple(extra)
 
 

@@ -10,6 +10,8 @@ diagnostic rows):
 | VAGN-oracle  | the planner with the bundle's sets, switched by the ground-truth context      |
 | …-eq1        | VAGN-V, VAGN-VG, VAGN-oracle with the Eq. 1 library's bundle (before the      |
 |              | closed-loop refinement, `vagn.tune.refine`): the same predictor, other sets   |
+| …-single     | VAGN-V, VAGN-VG with the paper's single-frame predictors (`memory_m: 0`): the |
+|              | same sets, a predictor without the frame from a metre back                    |
 
 The VAGN methods are driven from the exported bundle (`vagn.runtime.bundle`) through the same
 runtime predictor and policy the robot's node runs (`vagn.runtime.predictor`), at the
@@ -43,7 +45,10 @@ METHODS = ("DWA", "E2E-G", "E2E-V", "E2E-VG", "VAGN-V", "VAGN-VG", "single-theta
            "VAGN-oracle")
 #: the VAGN rows with the Eq. 1 library, beside the refined one's (`--bundle-vg-eq1`, ...)
 EQ1_METHODS = ("VAGN-V-eq1", "VAGN-VG-eq1", "VAGN-oracle-eq1")
-ALL_METHODS = METHODS + EQ1_METHODS
+#: the VAGN rows with the paper's single-frame predictors (`context.memory_m: 0`), beside the
+#: memory predictors' (`--bundle-vg-single`, ...)
+SINGLE_FRAME_METHODS = ("VAGN-V-single", "VAGN-VG-single")
+ALL_METHODS = METHODS + EQ1_METHODS + SINGLE_FRAME_METHODS
 
 
 class PredictorChoice:

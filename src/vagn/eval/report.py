@@ -47,7 +47,7 @@ PAPER = {
 COLOURS = {"DWA": "#7f7f7f", "E2E-G": "#bcbd22", "E2E-V": "#17becf", "E2E-VG": "#9467bd",
            "VAGN-V": "#2ca02c", "VAGN-VG": "#d62728", "single-theta": "#8c564b",
            "VAGN-oracle": "#ff7f0e", "VAGN-V-eq1": "#98df8a", "VAGN-VG-eq1": "#ff9896",
-           "VAGN-oracle-eq1": "#ffbb78"}
+           "VAGN-oracle-eq1": "#ffbb78", "VAGN-V-single": "#c5b0d5", "VAGN-VG-single": "#c49c94"}
 
 
 @dataclass(frozen=True)
