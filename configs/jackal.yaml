@@ -265,7 +265,10 @@ runtime:                           # the robot node (vagn export writes it into 
   move_base: /move_base            # move_base's namespace: its planner and costmap servers
   image_topic: /camera/image_raw   # a name ending in /compressed: sensor_msgs/CompressedImage
   scan_topic: /front/scan          # VG models: the LaserScan
+  odom_topic: /odometry/filtered   # memory models: nav_msgs/Odometry (the distance travelled)
   image_timeout_s: 1.0             # no image (VG: no scan) this long: the default set
+  odom_timeout_s: 0.5              # older odometry: single-frame mode (a stale distance picks
+                                   # the wrong past frame; 0.5 s takes odometry down to ~4 Hz)
   min_reconfigure_interval_s: 0.5  # at most one update per server this often
   server_timeout_s: 5.0            # how long to wait for a server before retrying
   restore_default_on_exit: true    # put the default set back when the node stops

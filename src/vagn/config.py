@@ -865,20 +865,29 @@ class RuntimeConfig:
     move_base: str = "/move_base"  #: move_base's namespace: its planner and costmap servers
     image_topic: str = "/camera/image_raw"  #: a name ending in /compressed: CompressedImage
     scan_topic: str = "/front/scan"  #: VG models: the LaserScan
+    #: memory models (context.memory_m > 0): nav_msgs/Odometry, whose positions give the
+    #: distance travelled (a Jackal's robot_localization EKF publishes /odometry/filtered)
+    odom_topic: str = "/odometry/filtered"
     image_timeout_s: float = 1.0  #: no image (VG: no scan) this long: the default set
+    #: odometry older than this: the memory is not used (single-frame mode). Not the image
+    #: timeout: a frame's past is chosen by distance, and a stale distance picks the wrong past
+    #: frame (v · age off); 0.5 s takes odometry down to ~4 Hz (a Jackal's EKF gives 50 Hz)
+    odom_timeout_s: float = 0.5
     min_reconfigure_interval_s: float = 0.5  #: at most one update per server this often
     server_timeout_s: float = 5.0  #: how long to wait for a server (then retried)
     restore_default_on_exit: bool = True  #: put the default set back when the node stops
     nav2_inflation_layer: str = "inflation_layer"  #: the Nav2 local costmap's plugin name
 
     def validate(self, where: str) -> None:
-        if not self.move_base.startswith("/") or not self.image_topic or not self.scan_topic:
+        if (not self.move_base.startswith("/") or not self.image_topic or not self.scan_topic
+                or not self.odom_topic):
             raise VagnError(f"{where}: runtime.move_base must be an absolute ROS name and the "
-                            "topics must be given")
+                            "topics (image_topic, scan_topic, odom_topic) must be given")
         if (self.image_timeout_s <= 0 or self.min_reconfigure_interval_s < 0
-                or self.server_timeout_s <= 0):
-            raise VagnError(f"{where}: runtime.image_timeout_s > 0, server_timeout_s > 0 and "
-                            "min_reconfigure_interval_s ≥ 0 are required")
+                or self.server_timeout_s <= 0 or self.odom_timeout_s <= 0):
+            raise VagnError(f"{where}: runtime.image_timeout_s > 0, odom_timeout_s > 0, "
+                            "server_timeout_s > 0 and min_reconfigure_interval_s ≥ 0 are "
+                            "required")
         if not self.nav2_inflation_layer:
             raise VagnError(f"{where}: runtime.nav2_inflation_layer must be given")
 
