@@ -31,7 +31,7 @@ import json
 import re
 import shutil
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Dict, List, NamedTuple, Optional, Union
+from typing import TYPE_CHECKING, Any, Dict, List, NamedTuple, Optional, Tuple, Union
 
 import yaml
 
@@ -39,6 +39,7 @@ import vagn
 from vagn.errors import VagnError
 from vagn.runtime.bundle_readme import render
 from vagn.runtime.library_file import Number, RuntimeLibrary, load_library
+from vagn.runtime.memory import MemorySettings, min_rate_hz, speed_band_mps
 from vagn.runtime.parameter_sets import Clamp, ParameterSet
 from vagn.runtime.policy import PolicySettings
 from vagn.runtime.ros_params import (
@@ -66,6 +67,9 @@ ROS1_DEFAULT = "ros1/default.yaml"
 NAV2_DEFAULT = "nav2/default.yaml"
 CONTEXT_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 IGNORED = ("__pycache__",)  #: folders Python may add under python/ when the node runs
+#: what a runtime.yaml written before memory models gets (vagn.config.RuntimeConfig's defaults)
+DEFAULT_ODOM_TOPIC = "/odometry/filtered"
+DEFAULT_ODOM_TIMEOUT_S = 0.5
 
 #: Nav2's DWB (docs/dwa_local_planner.md §8): DWAPlannerROS name → FollowPath parameters and the
 #: factor applied
@@ -113,6 +117,9 @@ class RuntimeSettings:
             topics = data["topics"]
             self.image_topic = str(topics["image"])
             self.scan_topic = str(topics["scan"])
+            # a bundle written before memory models has no odometry keys: the defaults
+            self.odom_topic = str(topics.get("odom", DEFAULT_ODOM_TOPIC))
+            self.odom_timeout_s = float(data.get("odom_timeout_s", DEFAULT_ODOM_TIMEOUT_S))
             # a bundle written before a policy key existed loads with the value that behaves
             # as it did (`PolicySettings.from_yaml`)
             self.policy = PolicySettings.from_yaml(data["policy"])
@@ -134,8 +141,10 @@ class RuntimeSettings:
         if problem is not None:
             raise fail(f"policy: {problem}")
         if (self.image_timeout_s <= 0 or self.min_reconfigure_interval_s < 0
-                or self.server_timeout_s <= 0):
+                or self.server_timeout_s <= 0 or self.odom_timeout_s <= 0):
             raise fail("timeouts out of range")
+        if not (self.image_topic and self.scan_topic and self.odom_topic):
+            raise fail("topics.image, topics.scan and topics.odom must be ROS names, not empty")
         self.data = data
 
 
@@ -393,9 +402,10 @@ def _runtime_document(lib: RuntimeLibrary, config: Config, modality: str,
         "modality": modality,
         "servers": {"planner": f"{mb}/{lib.namespace}",
                     "inflation": f"{mb}/local_costmap/{lib.inflation_layer}"},
-        "topics": {"image": rt.image_topic, "scan": rt.scan_topic},
+        "topics": {"image": rt.image_topic, "scan": rt.scan_topic, "odom": rt.odom_topic},
         "policy": PolicySettings.from_context(ctx).to_yaml(),
         "image_timeout_s": rt.image_timeout_s,
+        "odom_timeout_s": rt.odom_timeout_s,
         "min_reconfigure_interval_s": rt.min_reconfigure_interval_s,
         "server_timeout_s": rt.server_timeout_s,
         "restore_default_on_exit": rt.restore_default_on_exit,
@@ -565,8 +575,9 @@ class CheckReport(NamedTuple):
 
 
 def check_bundle(path: Union[str, Path]) -> CheckReport:
-    """`vagn bundle-check`: hashes, the formats of every file, the model against the library.
-    Raises VagnError naming the first file at fault."""
+    """`vagn bundle-check`: hashes, the formats of every file, the model against the library,
+    its memory against runtime.yaml (`check_memory`). Raises VagnError naming the first file
+    at fault."""
     path = Path(path)
     bundle = load_bundle(path, verify=True)
     manifest, lib = bundle.manifest, bundle.library
@@ -583,6 +594,7 @@ def check_bundle(path: Union[str, Path]) -> CheckReport:
     import importlib.util
 
     loaded = []
+    memories: List[Tuple[str, MemorySettings]] = []
     from vagn.runtime.model_file import ContextModel
 
     for key, rel in bundle.settings.models.items():
@@ -597,10 +609,72 @@ def check_bundle(path: Union[str, Path]) -> CheckReport:
         if meta.modality != bundle.settings.modality:
             raise VagnError(f"{path / rel}: modality '{meta.modality}' is not runtime.yaml's "
                             f"'{bundle.settings.modality}'")
+        if memories and meta.memory != memories[0][1]:
+            raise VagnError(f"{path / rel}: its memory ({_memory_text(meta.memory)}) is not "
+                            f"{memories[0][0]}'s ({_memory_text(memories[0][1])})")
+        memories.append((rel, meta.memory))
         loaded.append(rel)
     if not loaded:
         raise VagnError(f"{path}: no model file could be loaded here (install onnxruntime)")
+    notes += check_memory(bundle, memories[0][1], str(path / RUNTIME))
     return CheckReport(path, lib.context_names, len(manifest["files"]), loaded, notes)
+
+
+def _memory_text(memory: MemorySettings) -> str:
+    if not memory.enabled:
+        return "single-frame"
+    lo, hi = memory.range_m
+    return f"{memory.memory_m:g} m back, range [{lo:g}, {hi:g}] m, ≤ {memory.max_age_s:g} s old"
+
+
+def top_speeds(bundle: Bundle) -> Dict[Optional[str], float]:
+    """Each set's max_vel_x (the set's, else the library's fixed value): how fast the planner
+    drives with it. Empty when the library gives none."""
+    out: Dict[Optional[str], float] = {}
+    fixed = bundle.library.fixed.get("max_vel_x")
+    for ctx, pset in bundle.sets.items():
+        v = pset.planner.get("max_vel_x", fixed)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[ctx] = float(v)
+    return out
+
+
+def check_memory(bundle: Bundle, memory: MemorySettings, where: str) -> List[str]:
+    """A memory model against runtime.yaml: the odometry it needs and the speeds at which
+    every frame finds its past frame at the bundle's rate_hz (`memory.speed_band_mps`).
+    Refused where no speed works or where even the slowest set's top speed is beyond the
+    band (the memory would almost never be used); a note where only faster sets leave it."""
+    st = bundle.settings
+    if not memory.enabled:
+        return ["single-frame model: odometry is not used"]
+    rate = st.rate_hz
+    slowest, fastest = speed_band_mps(memory, rate)
+    lo, hi = memory.range_m
+    what = (f"a memory model ({_memory_text(memory)}) remembers a frame every {1 / rate:g} s "
+            f"(policy.rate_hz {rate:g})")
+    if slowest > fastest:
+        raise VagnError(f"{where}: {what}, so at no speed does every frame find its past frame "
+                        f"{lo:g}–{hi:g} m back within {memory.max_age_s:g} s: raise "
+                        f"policy.rate_hz to ≥ {min_rate_hz(memory):.3g} (5 is the paper's), or "
+                        "train a single-frame model (context.memory_m: 0)")
+    band = (f"every frame finds its past frame between {slowest:.2g} and {fastest:.2g} m/s "
+            f"(odometry on {st.odom_topic}; older than {st.odom_timeout_s:g} s: single-frame)")
+    speeds = top_speeds(bundle)
+    if not speeds:
+        return [f"memory: {band}; the sets give no max_vel_x to compare"]
+    beyond = {c or "default": v for c, v in speeds.items() if v > fastest + 1e-9}
+    need = max(speeds.values()) / (hi - lo) if hi > lo else float("inf")
+    if len(beyond) == len(speeds):
+        raise VagnError(f"{where}: {what}, so every frame finds its past frame only up to "
+                        f"{fastest:.2g} m/s, and every set drives faster (max_vel_x ≥ "
+                        f"{min(speeds.values()):g} m/s): raise policy.rate_hz to ≥ "
+                        f"{need:.3g}, or train with a wider context.memory_range_m")
+    notes = [f"memory: {band}"]
+    if beyond:
+        notes.append("warning: faster than that, some frames run single-frame (no past frame "
+                     f"in range): max_vel_x of {', '.join(f'{c} {v:g}' for c, v in beyond.items())}"
+                     f" m/s; policy.rate_hz ≥ {need:.3g} would cover them")
+    return notes
 
 
 def _check_base(path: Path, lib: RuntimeLibrary) -> None:

@@ -37,6 +37,30 @@ class MemorySettings(NamedTuple):
         return self.memory_m > 0
 
 
+def speed_band_mps(settings: MemorySettings, rate_hz: float) -> Tuple[float, float]:
+    """(slowest, fastest) speed at which every frame finds a usable past frame, with frames
+    remembered 1/rate_hz apart (the predictions): at speed v they lie v/rate_hz apart, so the
+    range [low, high] holds one at every frame while v ≤ (high − low)·rate_hz, and the one at
+    `low` back is young enough while v ≥ low / (max_age_s − 1/rate_hz). Empty (slowest >
+    fastest) where no speed works; (inf, 0) for a single-frame model."""
+    lo, hi = settings.range_m
+    if not settings.enabled or rate_hz <= 0:
+        return float("inf"), 0.0
+    fastest = (hi - lo) * rate_hz
+    spare_s = settings.max_age_s - 1.0 / rate_hz
+    slowest = lo / spare_s if spare_s > 0 else float("inf")
+    return slowest, fastest
+
+
+def min_rate_hz(settings: MemorySettings) -> float:
+    """The lowest prediction rate at which some speed finds a past frame at every frame (where
+    `speed_band_mps` closes to one speed): high / ((high − low)·max_age_s)."""
+    lo, hi = settings.range_m
+    if not settings.enabled or hi <= lo:
+        return float("inf")
+    return hi / ((hi - lo) * settings.max_age_s)
+
+
 def travelled_m(xy: np.ndarray) -> np.ndarray:
     """The distance travelled along a path of N×2 positions (the odometry's), from 0."""
     xy = np.asarray(xy, dtype=np.float64)
