@@ -10,10 +10,16 @@ policy (hysteresis, unsure hold); on a change of set it calls dynamic_reconfigur
 (`/move_base/TrajectoryPlannerROS` or `/move_base/DWAPlannerROS`) and the local costmap's
 inflation layer with only the values that change (`vagn.runtime.switcher`). It publishes
 `~context` (std_msgs/String, latched: the active set, "default" for the default set),
-`~confidence` (std_msgs/Float32) and `~status` (std_msgs/String, JSON).
+`~confidence` (std_msgs/Float32) and `~status` (std_msgs/String, JSON; `used_past` and
+`odometry` say whether a memory model judged the frame with its past frame).
 
-Private parameters (override runtime.yaml): `~image_topic`, `~scan_topic`, `~rate_hz`,
-`~image_timeout_s`, `~backend` (auto | onnxruntime | torch).
+A memory model (the model file's `memory_m` > 0) also needs nav_msgs/Odometry on `odom_topic`
+(`/odometry/filtered` on a Jackal) for the distance travelled; without fresh odometry it runs
+single-frame (the current frame stands in for the past one), not the default set. A
+single-frame model does not subscribe it.
+
+Private parameters (override runtime.yaml): `~image_topic`, `~scan_topic`, `~odom_topic`,
+`~rate_hz`, `~image_timeout_s`, `~odom_timeout_s`, `~backend` (auto | onnxruntime | torch).
 
 Robots on ROS Noetic run Python 3.8 with ROS's rospy under /opt/ros/noetic; a virtualenv made
 with `--system-site-packages` sees it. A Python that cannot import rospy gets the usual places
@@ -38,6 +44,7 @@ from vagn.errors import VagnError
 
 if TYPE_CHECKING:
     from vagn.runtime.bundle import RuntimeSettings
+    from vagn.runtime.memory import MemorySettings
     from vagn.runtime.model_file import ContextModel
     from vagn.runtime.predictor import ContextPredictor
 
@@ -149,6 +156,25 @@ def node_predictor(model: ContextModel, settings: RuntimeSettings,
     return ContextPredictor(model, settings.policy._replace(rate_hz=float(rate_hz)))
 
 
+def memory_line(memory: MemorySettings, rate_hz: float, odom_topic: str,
+                odom_timeout_s: float) -> Tuple[str, str]:
+    """(level, message): what a memory model needs and at which speeds it finds its past
+    frame at the rate the node runs (`~rate_hz` may differ from the bundle's, which
+    bundle-check checked)."""
+    from vagn.runtime.memory import speed_band_mps
+
+    slowest, fastest = speed_band_mps(memory, rate_hz)
+    lo, hi = memory.range_m
+    head = (f"memory: each frame is judged with the one {memory.memory_m:g} m of travel back "
+            f"(by {odom_topic}; none {lo:g}–{hi:g} m back within {memory.max_age_s:g} s, or "
+            f"odometry older than {odom_timeout_s:g} s: single-frame)")
+    if slowest > fastest:
+        return "warn", (f"{head}; at {rate_hz:g} Hz no speed finds it at every frame: most "
+                        "frames will run single-frame")
+    return "info", f"{head}; at {rate_hz:g} Hz every frame finds it at {slowest:.2g}–" \
+                   f"{fastest:.2g} m/s"
+
+
 def _parse(argv: List[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="vagn-ros1-node", description=__doc__.split("\n")[0])
     parser.add_argument("bundle", type=Path, help="the bundle directory (vagn export)")
@@ -182,11 +208,13 @@ def _run(argv: List[str]) -> int:
     rospy.init_node(NODE_NAME, disable_signals=True)
     image_topic = str(rospy.get_param("~image_topic", st.image_topic))
     scan_topic = str(rospy.get_param("~scan_topic", st.scan_topic))
+    odom_topic = str(rospy.get_param("~odom_topic", st.odom_topic))
     rate_hz = float(rospy.get_param("~rate_hz", st.rate_hz))
     timeout_s = float(rospy.get_param("~image_timeout_s", st.image_timeout_s))
+    odom_timeout_s = float(rospy.get_param("~odom_timeout_s", st.odom_timeout_s))
     backend = str(args.backend or rospy.get_param("~backend", "auto"))
-    if rate_hz <= 0 or timeout_s <= 0:
-        raise VagnError("~rate_hz and ~image_timeout_s must be positive")
+    if rate_hz <= 0 or timeout_s <= 0 or odom_timeout_s <= 0:
+        raise VagnError("~rate_hz, ~image_timeout_s and ~odom_timeout_s must be positive")
 
     model_path = bundle.model_file(backend)
     model = ContextModel(model_path)
@@ -216,7 +244,8 @@ def _run(argv: List[str]) -> int:
     applier = Applier({r: link.name for r, link in links.items()},
                       lambda name, changes: by_name[name].send(changes),
                       st.min_reconfigure_interval_s, log)
-    switcher = ContextSwitcher(predictor, bundle.sets, applier, rate_hz, timeout_s, log)
+    switcher = ContextSwitcher(predictor, bundle.sets, applier, rate_hz, timeout_s, log,
+                               odom_timeout_s=odom_timeout_s)
 
     pub_context = rospy.Publisher("~context", String, queue_size=1, latch=True)
     pub_confidence = rospy.Publisher("~confidence", Float32, queue_size=1)
@@ -233,10 +262,18 @@ def _run(argv: List[str]) -> int:
     if predictor.needs_scan:
         rospy.Subscriber(scan_topic, LaserScan, lambda m: switcher.on_scan(m.ranges),
                          queue_size=1)
+    if predictor.has_memory:  # a single-frame model has no use for it: not subscribed
+        from nav_msgs.msg import Odometry
+
+        rospy.Subscriber(odom_topic, Odometry, lambda m: switcher.on_odom(
+            m.pose.pose.position.x, m.pose.pose.position.y), queue_size=10)
     log("info", f"vagn: {len(bundle.contexts)} contexts ({', '.join(bundle.contexts)}) from "
                 f"{bundle.path}, model {model_path.name} ({model.backend}), {image_topic}"
                 + (f" + {scan_topic}" if predictor.needs_scan else "")
+                + (f" + {odom_topic}" if predictor.has_memory else "")
                 + f" at {rate_hz:g} Hz → {', '.join(by_name)}")
+    if predictor.has_memory:
+        log(*memory_line(model.memory, rate_hz, odom_topic, odom_timeout_s))
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -6,6 +6,14 @@ into the target set of an `Applier`. It falls back to the default set when no fr
 model, no scan) arrived for `image_timeout_s`, and when the model fails on a frame; every
 fallback is logged once, when it starts.
 
+A memory model also needs the distance travelled: `on_odom` sums the odometry's positions
+(x, y), and each frame takes the sum as it stood when the frame arrived. Odometry older than
+`odom_timeout_s` at a frame's arrival (stopped, or never came) gives the predictor no
+distance: it runs single-frame, as at the start (the current frame stands in for the past one),
+and its memory empties; that is logged once when it starts and once when odometry comes back.
+A step of more than `ODOM_JUMP_M` between two messages is not travel but a reset (a restarted
+EKF, a set pose): the memory starts again from there. A single-frame model ignores odometry.
+
 `Applier` brings each dynamic_reconfigure server (the planner's, the inflation layer's) to the
 target set: one update per server holding only the values that differ from what the server
 holds, at most every `min_interval_s`. A failed update forgets what that server holds, so the next
@@ -17,6 +25,7 @@ server holds either one of them or what it held before.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any, Callable, Dict, List, NamedTuple, Optional, Tuple
@@ -29,6 +38,10 @@ from vagn.runtime.predictor import ContextPredictor, Decision
 Log = Callable[[str, str], None]  #: (level "info" | "warn" | "error", message)
 Decoder = Callable[[], Tuple[np.ndarray, str]]  #: → (H×W×C uint8 image, encoding)
 Send = Callable[[str, Dict[str, Any]], Dict[str, Any]]  #: (server, changes) → server's config
+
+#: a step longer than this between two odometry messages is a reset, not travel: fresh odometry
+#: (≤ odom_timeout_s apart, 0.5 s) of a robot at ≤ 2 m/s moves at most 1 m between messages
+ODOM_JUMP_M = 1.0
 
 
 def _no_log(level: str, message: str) -> None:
@@ -46,6 +59,10 @@ class Status(NamedTuple):
     reason: str
     image_wall: Optional[float]  #: wall-clock arrival of the frame decided on (None: fallback)
     decided_wall: float
+    used_past: bool = False  #: the frame was judged with a past frame (a memory model)
+    #: "fresh": the memory is in use; "stopped": no fresh odometry, single-frame mode;
+    #: "starting": none yet (the node's first odom_timeout_s); "unused": a single-frame model
+    odometry: str = "unused"
 
     def to_dict(self) -> Dict[str, Any]:
         d = self._asdict()
@@ -178,10 +195,17 @@ def _fmt(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+class _Odom(NamedTuple):
+    travelled_m: float  #: summed from the positions since the start
+    arrival: float  #: monotonic, of the latest message
+    resets: int  #: jumps seen so far (`ODOM_JUMP_M`)
+
+
 class _Frame(NamedTuple):
     decode: Decoder
     arrival: float  #: monotonic
     wall: float
+    odom: Optional[_Odom]  #: the odometry as it stood at the frame's arrival
 
 
 class ContextSwitcher:
@@ -191,12 +215,13 @@ class ContextSwitcher:
     def __init__(self, predictor: ContextPredictor, sets: Dict[Optional[str], ParameterSet],
                  applier: Applier, rate_hz: float, image_timeout_s: float,
                  log: Log = _no_log, clock: Callable[[], float] = time.monotonic,
-                 wall: Callable[[], float] = time.time) -> None:
+                 wall: Callable[[], float] = time.time, odom_timeout_s: float = 0.5) -> None:
         self.predictor = predictor
         self.sets = sets
         self.applier = applier
         self.period_s = 1.0 / float(rate_hz)
         self.image_timeout_s = float(image_timeout_s)
+        self.odom_timeout_s = float(odom_timeout_s)
         self.log = log
         self.clock = clock
         self.wall = wall
@@ -205,6 +230,11 @@ class ContextSwitcher:
         self._new_frame = False
         self._scan: Optional[Tuple[np.ndarray, float]] = None
         self._last_image = clock()  # the timeout counts from the start
+        self._started = self._last_image
+        self._odom: Optional[_Odom] = None
+        self._odom_xy: Optional[Tuple[float, float]] = None
+        self._odometry = "unused" if not predictor.has_memory else "starting"
+        self._resets_seen = 0
         self._next_slot = -1e18
         self._fallback_reason: Optional[str] = None
         self._active: Optional[str] = None
@@ -220,7 +250,7 @@ class ContextSwitcher:
         """A frame arrived; `decode` turns it into (image, encoding) when it is used."""
         now = self.clock()
         with self._lock:
-            self._frame = _Frame(decode, now, self.wall())
+            self._frame = _Frame(decode, now, self.wall(), self._odom)
             self._new_frame = True
             self._last_image = now
         self.frame_ready.set()
@@ -228,6 +258,25 @@ class ContextSwitcher:
     def on_scan(self, ranges: Any) -> None:
         with self._lock:
             self._scan = (np.asarray(ranges, dtype=np.float32), self.clock())
+
+    def on_odom(self, x: float, y: float) -> None:
+        """An odometry position (its frame's x, y in metres): the distance travelled grows by
+        the step from the previous one (a jump beyond `ODOM_JUMP_M` counts as a reset)."""
+        x, y = float(x), float(y)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return  # a broken message: as if none came
+        now = self.clock()
+        with self._lock:
+            travelled = self._odom.travelled_m if self._odom is not None else 0.0
+            resets = self._odom.resets if self._odom is not None else 0
+            if self._odom_xy is not None:
+                step = math.hypot(x - self._odom_xy[0], y - self._odom_xy[1])
+                if step > ODOM_JUMP_M:
+                    resets += 1
+                else:
+                    travelled += step
+            self._odom_xy = (x, y)
+            self._odom = _Odom(travelled, now, resets)
 
     # ------------------------------------------------------------------ the loop's step
     def wait_s(self) -> float:
@@ -256,16 +305,42 @@ class ContextSwitcher:
             if scan is None or now - scan[1] > self.image_timeout_s:
                 return self._fallback(f"no scan for {self.image_timeout_s:g} s (VG model)")
             scan_ranges = scan[0]
+        travelled = self._travelled(frame) if self.predictor.has_memory else None
         try:
             image, encoding = frame.decode()
-            decision = self.predictor.update(image, encoding, frame.arrival, scan=scan_ranges)
+            decision = self.predictor.update(image, encoding, frame.arrival, scan=scan_ranges,
+                                             travelled_m=travelled)
         except Exception as err:  # a bad frame or a failing model: never the node's end
             return self._fallback(f"model failed: {type(err).__name__}: "
                                   f"{str(err).splitlines()[0] if str(err) else ''}"[:200])
         if self._fallback_reason is not None:
             self.log("info", f"predicting again ({decision.reason})")
             self._fallback_reason = None
-        return self._decided(decision, frame.wall)
+        return self._decided(decision, frame.wall, self.predictor.has_memory
+                             and self.predictor.used_past)
+
+    def _travelled(self, frame: _Frame) -> Optional[float]:
+        """The distance travelled to give the predictor with this frame, None for single-frame
+        mode (the memory then empties); logs the changes of the odometry's state."""
+        odom = frame.odom
+        if odom is None or frame.arrival - odom.arrival > self.odom_timeout_s:
+            if odom is None and frame.arrival - self._started <= self.odom_timeout_s:
+                return None  # the start: the odometry's first message may still be on its way
+            if self._odometry != "stopped":
+                what = "odometry stopped" if odom is not None else "no odometry"
+                self.log("warn", f"{what}: single-frame mode (none for "
+                                 f"{self.odom_timeout_s:g} s; the memory needs it)")
+            self._odometry = "stopped"
+            return None
+        if self._odometry == "stopped":
+            self.log("info", "odometry back: the memory is used again")
+        self._odometry = "fresh"
+        if odom.resets != self._resets_seen:
+            self._resets_seen = odom.resets
+            self.log("warn", f"odometry jumped more than {ODOM_JUMP_M:g} m (restarted or reset "
+                             "pose): the memory starts again")
+            return None
+        return odom.travelled_m
 
     def fail(self, reason: str) -> Optional[Status]:
         """Back to the default set for a reason found outside `step`."""
@@ -279,7 +354,8 @@ class ContextSwitcher:
         self.log("warn", f"{reason}: the default set")
         return self._decided(decision, None)
 
-    def _decided(self, decision: Decision, image_wall: Optional[float]) -> Status:
+    def _decided(self, decision: Decision, image_wall: Optional[float],
+                 used_past: bool = False) -> Status:
         before = self._active
         self._active = decision.context
         if decision.context != before:
@@ -288,4 +364,4 @@ class ContextSwitcher:
         self.applier.set_target(self.sets[decision.context], decision.context or "default")
         return Status(decision.context, decision.predicted, decision.confidence,
                       decision.unsure, decision.context != before, decision.reason, image_wall,
-                      self.wall())
+                      self.wall(), used_past, self._odometry)
