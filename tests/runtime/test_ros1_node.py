@@ -81,6 +81,31 @@ class ScriptedModel(ContextModel):
         return out
 
 
+class ScriptedMemoryModel(ScriptedModel):
+    """A memory model (format 2, 0.95 m back in [0.8, 1.1] m, ≤ 3 s) whose embedding is the
+    frame's context, one-hot, and which predicts the past frame's context when it has one
+    (a caricature of the memory's point: where the robot stands is what it saw ahead)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.metadata = ModelMetadata({**self.metadata.data, "format_version": 2,
+                                       "memory_m": 0.95, "memory_range_m": [0.8, 1.1],
+                                       "memory_max_age_s": 3.0, "embedding_size": 4},
+                                      "scripted-memory")
+
+    def run(self, images: np.ndarray, scans: np.ndarray | None = None,
+            past_embedding: np.ndarray | None = None,
+            has_past: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        now = self.logits(images, scans)
+        embedding = np.eye(4, dtype=np.float32)[[int(np.argmax(now[0]))]]
+        if has_past is not None and float(np.asarray(has_past).ravel()[0]) == 1.0:
+            assert past_embedding is not None
+            out = np.zeros_like(now)
+            out[0, int(np.argmax(past_embedding[0]))] = 6.0
+            return out, embedding
+        return now, embedding
+
+
 def frame(k: int, unsure: bool = False) -> Callable[[], tuple[np.ndarray, str]]:
     image = np.full((32, 40, 3), 50 * k + (25 if unsure else 0), np.uint8)
     return lambda: (image, "rgb8")
@@ -100,9 +125,11 @@ class Rig:
     """A switcher with a scripted model and an applier that records what it sends."""
 
     def __init__(self, modality: str = "v", min_interval_s: float = 0.5,
-                 fail_send: Callable[[str], bool] | None = None) -> None:
+                 fail_send: Callable[[str], bool] | None = None,
+                 model: ContextModel | None = None) -> None:
         self.clock = Clock()
-        self.model = ScriptedModel(modality)
+        self.model = ScriptedModel(modality) if model is None else model
+        self.x_m = 0.0  #: the odometry's position (along x)
         self.logs: list[tuple[str, str]] = []
         self.sent: list[tuple[float, str, dict[str, Any]]] = []
         self.fail_send = fail_send
@@ -128,10 +155,14 @@ class Rig:
                                         image_timeout_s=1.0, log=log, clock=self.clock)
 
     def run(self, seconds: float, k: int | None, unsure: bool = False, scan: bool = True,
-            hz: float = 16.0) -> list:
-        """Frames of context k (None: no frames) at `hz`, stepping the loop after each."""
+            hz: float = 16.0, speed_mps: float | None = None) -> list:
+        """Frames of context k (None: no frames) at `hz`, stepping the loop after each;
+        odometry at `hz` too where `speed_mps` is given (the robot driving along x)."""
         out = []
         for _ in range(int(round(seconds * hz))):
+            if speed_mps is not None:
+                self.switcher.on_odom(self.x_m, 0.0)
+                self.x_m += speed_mps / hz
             if k is not None:
                 self.switcher.on_image(frame(k, unsure))
                 if scan:
@@ -259,6 +290,115 @@ def test_a_server_that_lost_the_set_gets_it_again() -> None:
     rig.applier.step()
     assert rig.sent[n:] == [(rig.clock.t, "/mb/planner", {"max_vel_x": pytest.approx(0.8),
                                                           "vx_samples": 7})]
+
+
+def _switched_at(statuses: list, ctx: str) -> float:
+    """The wall time (the fake clock: Status.image_wall) of the switch to `ctx`."""
+    return next(s.image_wall for s in statuses if s.changed and s.active == ctx)
+
+
+def test_a_memory_model_switches_with_odometry_a_memory_later() -> None:
+    """With odometry the model gets the frame from ~0.95 m back; at 1 m/s and 4 Hz that is
+    the one 1.0 m back (entries 0.25 m apart), so the new context shows 1 s late."""
+    rig = Rig(min_interval_s=0.0, model=ScriptedMemoryModel())
+    rig.switcher.wall = rig.clock
+    start = rig.run(2.0, 0, speed_mps=1.0)
+    assert [s.odometry for s in start] == ["fresh"] * 8
+    # 0, 0.25, 0.5, 0.75 m travelled: nothing 0.8–1.1 m back yet (as at the start)
+    assert [s.used_past for s in start] == [False] * 4 + [True] * 4
+    assert rig.switcher.active == "GO"
+    t = rig.clock.t
+    statuses = rig.run(2.0, 1, speed_mps=1.0)
+    assert all(s.used_past for s in statuses)
+    # CO predicted once the past frame is a CO frame too (1.0 m later), active at the third
+    assert _switched_at(statuses, "CO") == pytest.approx(t + 1.0 + 0.5)
+    assert not any("odometry" in m for _, m in rig.logs)
+
+
+def test_without_odometry_a_memory_model_runs_single_frame_not_the_defaults() -> None:
+    rig = Rig(min_interval_s=0.0, model=ScriptedMemoryModel())
+    rig.switcher.wall = rig.clock
+    rig.run(3.0, 0, speed_mps=1.0)
+    predictor = rig.switcher.predictor
+    assert rig.switcher.active == "GO" and len(predictor.memory) > 0
+    t = rig.clock.t
+    statuses = rig.run(3.0, 1)  # CO frames, odometry stops
+    # within odom_timeout_s (0.5 s) the last distance still counts; then single-frame mode
+    late = [s for s in statuses if s.image_wall > t + 0.5]
+    assert late and all(s.odometry == "stopped" and not s.used_past for s in late)
+    assert all(s.active is not None for s in statuses)  # never the default set
+    assert len(predictor.memory) == 0  # what it remembered is forgotten
+    # the last message came 1/16 s before t: single-frame from the frame at t + 0.5 on (the
+    # two before: GO from the past frame), and CO at the third single-frame prediction
+    assert [s.used_past for s in statuses[:3]] == [True, True, False]
+    assert _switched_at(statuses, "CO") == pytest.approx(t + 0.5 + 0.5)
+    stopped = [m for lvl, m in rig.logs if lvl == "warn" and "odometry stopped" in m]
+    assert stopped == ["odometry stopped: single-frame mode (none for 0.5 s; the memory "
+                       "needs it)"]
+    # odometry comes back: said once; the past frame again once 0.8 m lie behind
+    t = rig.clock.t
+    statuses = rig.run(3.0, 3, speed_mps=1.0)
+    assert [m for lvl, m in rig.logs if "odometry back" in m] == [
+        "odometry back: the memory is used again"]
+    assert [s.used_past for s in statuses[:6]] == [False] * 4 + [True] * 2
+    assert all(s.odometry == "fresh" for s in statuses)
+    # and switches a memory later again: CN frames from t on, the past frame from 1.0 m
+    # back is a CN frame from t + 1.0 (the first 0.8 m: single-frame, CN at once)
+    assert _switched_at(statuses, "CN") == pytest.approx(t + 0.5)
+    assert sum("odometry stopped" in m for _, m in rig.logs) == 1
+
+
+def test_an_odometry_jump_restarts_the_memory() -> None:
+    rig = Rig(min_interval_s=0.0, model=ScriptedMemoryModel())
+    rig.run(2.0, 0, speed_mps=1.0)
+    assert rig.run(0.25, 0, speed_mps=1.0)[-1].used_past
+    rig.x_m = -40.0  # the EKF restarted elsewhere
+    statuses = rig.run(1.5, 0, speed_mps=1.0)
+    # the frame that saw the jump is not remembered: the first past frame is the next one's
+    assert [s.used_past for s in statuses] == [False] * 5 + [True]
+    assert len([m for lvl, m in rig.logs if lvl == "warn" and "jumped" in m]) == 1
+    assert all(s.odometry == "fresh" for s in statuses)
+
+
+def test_no_odometry_from_the_start_is_said_once_after_the_timeout() -> None:
+    rig = Rig(min_interval_s=0.0, model=ScriptedMemoryModel())
+    statuses = rig.run(1.0, 2)
+    assert [s.odometry for s in statuses] == ["starting"] * 3 + ["stopped"]
+    assert rig.switcher.active == "GH"  # single-frame, M = 3 predictions
+    assert [m for lvl, m in rig.logs if "odometry" in m] == [
+        "no odometry: single-frame mode (none for 0.5 s; the memory needs it)"]
+
+
+def test_a_single_frame_model_ignores_odometry() -> None:
+    rig = Rig(min_interval_s=0.0)
+    with_odom = rig.run(1.0, 0, speed_mps=1.0)
+    without = rig.run(1.0, 1)
+    assert all(s.odometry == "unused" and not s.used_past for s in with_odom + without)
+    assert not any("odometry" in m for _, m in rig.logs)
+    assert rig.switcher.active == "CO"
+
+
+def test_a_trained_memory_model_gets_its_past_frame_through_the_switcher(v_model: Path) -> None:
+    model = ContextModel(v_model)
+    assert model.memory.enabled  # memory is the default
+    rig = Rig(min_interval_s=0.0, model=model)
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (32, 40, 3), dtype=np.uint8) for _ in range(4)]
+    statuses = []
+    for k in range(24):  # 1 m/s, one frame and 0.25 m each 0.25 s
+        rig.switcher.on_odom(0.25 * k, 0.0)
+        rig.switcher.on_image(lambda k=k: (images[k % 4], "rgb8"))
+        statuses.append(rig.switcher.step())
+        rig.clock.t += 0.25
+    assert [s.used_past for s in statuses] == [False] * 4 + [True] * 20
+    json.dumps(statuses[-1].to_dict())  # ~status
+    assert statuses[-1].to_dict()["used_past"] is True
+    for _ in range(4):  # odometry stops: single-frame after 0.5 s
+        rig.switcher.on_image(lambda: (images[0], "rgb8"))
+        status = rig.switcher.step()
+        rig.clock.t += 0.25
+    assert not status.used_past and status.odometry == "stopped"
+    assert len(rig.switcher.predictor.memory) == 0
 
 
 def test_image_messages_are_decoded() -> None:

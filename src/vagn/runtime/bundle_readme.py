@@ -6,6 +6,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Dict, List, Optional
 
 import vagn
+from vagn.runtime.memory import MemorySettings, speed_band_mps
+from vagn.runtime.switcher import ODOM_JUMP_M
 
 if TYPE_CHECKING:
     from vagn.config import Config
@@ -108,13 +110,19 @@ def render(lib: RuntimeLibrary, meta: Any, sets: Dict[Optional[str], ParameterSe
     add("   ```\n   PYTHONPATH=bundle/python ~/vagn-venv/bin/python -m vagn.runtime.ros1_node "
         "bundle\n   ```\n")
     rt = runtime
-    add(f"   It subscribes `{rt['topics']['image']}` (sensor_msgs/Image, or CompressedImage "
-        "for a topic ending in `/compressed`)"
-        + (f" and `{rt['topics']['scan']}` (LaserScan)" if meta.modality == "vg" else "")
-        + "; private parameters override runtime.yaml: `~image_topic`, `~scan_topic`, "
-        "`~rate_hz`, `~image_timeout_s`, `~backend` (auto, onnxruntime, torch). It publishes "
-        "`~context` (std_msgs/String: the active set, `default` for the default set), "
-        "`~confidence` (std_msgs/Float32) and `~status` (std_msgs/String, JSON).\n")
+    memory = meta.memory
+    topics = [f"`{rt['topics']['image']}` (sensor_msgs/Image, or CompressedImage for a topic "
+              "ending in `/compressed`)"]
+    if meta.modality == "vg":
+        topics.append(f"`{rt['topics']['scan']}` (LaserScan)")
+    if memory.enabled:
+        topics.append(f"`{rt['topics']['odom']}` (nav_msgs/Odometry, for the memory)")
+    add("   It subscribes " + ", ".join(topics[:-1]) + (" and " if len(topics) > 1 else "")
+        + topics[-1] + "; private parameters override runtime.yaml: `~image_topic`, "
+        "`~scan_topic`, `~odom_topic`, `~rate_hz`, `~image_timeout_s`, `~odom_timeout_s`, "
+        "`~backend` (auto, onnxruntime, torch). It publishes `~context` (std_msgs/String: the "
+        "active set, `default` for the default set), `~confidence` (std_msgs/Float32) and "
+        "`~status` (std_msgs/String, JSON).\n")
     pol = rt["policy"]
     add("## What the node does\n")
     add(f"- Predicts at most {pol['rate_hz']:g} times a second, on the newest image.")
@@ -131,6 +139,7 @@ def render(lib: RuntimeLibrary, meta: Any, sets: Dict[Optional[str], ParameterSe
     if rt["restore_default_on_exit"]:
         add("- Puts the default set back when it is stopped (Ctrl-C, SIGTERM).")
     add("")
+    out.extend(_memory_lines(memory, rt))
     add("## Nav2\n")
     if lib.planner == "dwa_local_planner":
         add("`nav2/*.yaml` hold each set for Nav2's DWB controller (`controller_server` → "
@@ -162,3 +171,48 @@ def _policy_lines(pol: Dict[str, Any]) -> List[str]:
     return [f"- Switches to a context after one prediction with confidence ≥ {fast:g}; a less "
             f"confident one (≥ {threshold:g}) needs more consecutive wins, up to {m} at "
             f"{threshold:g} (each counts 1/{m} … 1 of a switch, linearly in its confidence)."]
+
+
+def _memory_lines(memory: MemorySettings, rt: Dict[str, Any]) -> List[str]:
+    """The memory, for the operator: what it needs, what happens without it, how to see it."""
+    if not memory.enabled:
+        return ["## Memory\n", "None: a single-frame model (each frame is judged alone). The node "
+                "needs no odometry and does not subscribe it.\n"]
+    lo, hi = memory.range_m
+    rate = float(rt["policy"]["rate_hz"])
+    odom, timeout = rt["topics"]["odom"], rt["odom_timeout_s"]
+    slowest, fastest = speed_band_mps(memory, rate)
+    lines = [f"## Memory: the frame from {memory.memory_m:g} m back\n",
+             "The camera sees 0.7–3 m ahead, so at a context's end the current frame alone "
+             "shows the next context. The model also takes the frame it saw "
+             f"{memory.memory_m:g} m of travel earlier (distance along the odometry's path, the "
+             "same at every speed): the node keeps the frames it judged and, at each frame, "
+             f"gives the model the one nearest to {memory.memory_m:g} m back, if it lies "
+             f"{lo:g}–{hi:g} m back (the distances the model was trained on) and is at most "
+             f"{memory.max_age_s:g} s old.\n",
+             f"- **It needs odometry**: nav_msgs/Odometry on `{odom}` (`~odom_topic` to change "
+             "it; any frame: only the distance between its positions counts). Check with "
+             f"`rostopic hz {odom}`.",
+             f"- **Without it** (no message for {timeout:g} s, or none at all) the node runs "
+             "in single-frame mode: each frame is judged with itself standing in for the past "
+             "one, as at the start (the model was trained that way too), and it keeps "
+             "switching — it does not fall back to the default set. It logs `odometry "
+             "stopped: single-frame mode` once, and `odometry back: the memory is used again` "
+             "when it returns; the frames it remembered are forgotten.",
+             "- When the robot stops, turns on the spot or backs up, no frame lies "
+             f"{lo:g}–{hi:g} m back within {memory.max_age_s:g} s: single-frame until it has "
+             f"driven {lo:g} m again. A jump of the odometry by more than {ODOM_JUMP_M:g} m "
+             "between two messages (a restarted EKF) starts the memory again."]
+    if slowest <= fastest:
+        lines.append(f"- At {rate:g} predictions a second (a frame remembered every "
+                     f"{1 / rate:g} s) every frame finds its past frame between "
+                     f"{slowest:.2g} and {fastest:.2g} m/s; faster, some frames are judged "
+                     "single-frame. A lower `~rate_hz` narrows that band.")
+    else:
+        lines.append(f"- At {rate:g} predictions a second no speed finds the past frame at "
+                     "every frame: most frames are judged single-frame.")
+    lines.append("- **To see it work**: `rostopic echo ~status` (the node's, e.g. "
+                 "`/vagn_context/status`) — `\"used_past\": true` when the frame was judged with "
+                 "its past frame, `\"odometry\"`: `fresh`, `stopped` (single-frame mode), "
+                 "`starting`.\n")
+    return lines
