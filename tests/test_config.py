@@ -64,6 +64,8 @@ def test_the_shipped_config_is_the_defaults() -> None:
         ("local_costmap:\n  inf_is_valid: true\n", "inf_is_valid: true .* not modelled"),
         ("local_costmap:\n  width_m: 6.5\n", "width_m must be whole metres"),
         ("local_costmap:\n  min_obstacle_height_m: 3.0\n", "must not exceed"),
+        ("runtime:\n  odom_topic: ''\n", "odom_topic"),
+        ("runtime:\n  odom_timeout_s: 0\n", "odom_timeout_s > 0"),
     ],
 )
 def test_bad_configs_name_the_key(tmp_path: Path, text: str, message: str) -> None:

@@ -466,3 +466,104 @@ def test_the_bundles_readme_says_which_hysteresis_it_runs() -> None:
     assert "only after it wins 3 consecutive predictions" in _policy_lines(fixed)[0]
     fast = _policy_lines({**fixed, "fast_confidence": 0.85})[0]
     assert "after one prediction with confidence ≥ 0.85" in fast and "up to 3" in fast
+
+
+# ------------------------------------------------------------------------------ the memory
+def test_the_bundle_carries_the_odometry_topic_and_an_older_one_loads_with_the_default(
+        tp_library: Path, v_model: Path, tmp_path: Path) -> None:
+    config = Config().with_overrides(runtime={"odom_topic": "/jackal/odom",
+                                              "odom_timeout_s": 0.3})
+    out = export_bundle(tp_library, v_model, tmp_path / "bundle", config).out
+    runtime = _yaml(out / "runtime.yaml")
+    assert runtime["topics"]["odom"] == "/jackal/odom" and runtime["odom_timeout_s"] == 0.3
+    st = load_bundle(out).settings
+    assert (st.odom_topic, st.odom_timeout_s) == ("/jackal/odom", 0.3)
+    readme = (out / "README.md").read_text()
+    assert "`/jackal/odom` (nav_msgs/Odometry, for the memory)" in readme
+    assert "single-frame mode" in readme and '"used_past": true' in readme
+    assert "~odom_topic" in readme
+    # a bundle exported before memory models: no odometry keys
+    del runtime["topics"]["odom"], runtime["odom_timeout_s"]
+    (out / "runtime.yaml").write_text(yaml.safe_dump(runtime, sort_keys=False))
+    _rehash(out)
+    st = load_bundle(out).settings
+    assert (st.odom_topic, st.odom_timeout_s) == ("/odometry/filtered", 0.5)
+    check_bundle(out)
+    runtime["topics"]["odom"] = ""
+    (out / "runtime.yaml").write_text(yaml.safe_dump(runtime, sort_keys=False))
+    _rehash(out)
+    with pytest.raises(VagnError, match="topics.odom must be"):
+        check_bundle(out)
+
+
+def _export_at(tp_library: Path, v_model: Path, out: Path, rate_hz: float) -> Path:
+    config = Config().with_overrides(context={"rate_hz": rate_hz})
+    return export_bundle(tp_library, v_model, out, config, force=True).out
+
+
+def test_bundle_check_checks_the_memory_against_the_rate_and_the_sets_speeds(
+        tp_library: Path, v_model: Path, tmp_path: Path) -> None:
+    """v_model: 0.95 m back in [0.8, 1.1] m, ≤ 3 s old. Frames remembered 1/rate apart find
+    their past frame at every frame from 0.8 / (3 − 1/rate) up to 0.3·rate m/s."""
+    speeds = {c: s.planner["max_vel_x"] for c, s in load_bundle(
+        _export_at(tp_library, v_model, tmp_path / "b", 5.0)).sets.items()}
+    assert sorted(speeds.values()) == pytest.approx([0.5, 0.56, 0.92, 1.28, 1.64])
+    notes = check_bundle(tmp_path / "b").notes
+    assert ("memory: every frame finds its past frame between 0.29 and 1.5 m/s (odometry on "
+            "/odometry/filtered; older than 0.5 s: single-frame)") in notes
+    warning = [n for n in notes if n.startswith("warning")]
+    assert len(warning) == 1 and "CN 1.64" in warning[0] and "GH" not in warning[0]
+    assert "policy.rate_hz ≥ 5.47" in warning[0]  # 1.64 / 0.3
+    # 2 Hz: up to 0.6 m/s: only the default set and GO keep it
+    notes = check_bundle(_export_at(tp_library, v_model, tmp_path / "b", 2.0)).notes
+    assert any("between 0.32 and 0.6 m/s" in n for n in notes)
+    assert any("CO 0.92, GH 1.28, CN 1.64" in n for n in notes if n.startswith("warning"))
+    # 1.5 Hz: up to 0.45 m/s, slower than every set: refused
+    with pytest.raises(VagnError, match=r"only up to 0.45 m/s, and every set drives faster "
+                                        r"\(max_vel_x ≥ 0.5 m/s\): raise policy.rate_hz to "
+                                        r"≥ 1.67 \(≥ 5.47 for every set\)"):
+        check_bundle(_export_at(tp_library, v_model, tmp_path / "b", 1.5))
+    # 1 Hz: no speed at all (0.3 m/s at most, 0.4 m/s at least)
+    out = _export_at(tp_library, v_model, tmp_path / "b", 1.0)
+    with pytest.raises(VagnError, match=r"runtime.yaml: .* at no speed does every frame find "
+                                        r"its past frame 0.8–1.1 m back within 3 s: raise "
+                                        r"policy.rate_hz above 1 \(5 is the paper.s\)"):
+        check_bundle(out)
+    bad = run_vagn("bundle-check", out)
+    assert bad.returncode == 2 and "at no speed" in bad.stderr
+    assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def _as_version_1(src: Path, dst: Path) -> Path:
+    """A single-frame ONNX file rewritten as vagn wrote it before memory networks."""
+    import onnx
+
+    model = onnx.load(str(src))
+    for prop in model.metadata_props:
+        if prop.key == "vagn":
+            meta = json.loads(prop.value)
+            assert meta["memory_m"] == 0.0
+            for key in ("memory_m", "memory_range_m", "memory_max_age_s", "embedding_size"):
+                meta.pop(key, None)
+            prop.value = json.dumps({**meta, "format_version": 1})
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(model, str(dst))
+    return dst
+
+
+def test_a_single_frame_model_passes_the_check_without_odometry(
+        vg_terrain_model: Path, tmp_path: Path) -> None:
+    from vagn.runtime.model_file import ContextModel
+
+    make_library(tmp_path / "lib.yaml", "trajectory_planner", ["grass", "cement"])
+    config = Config().with_overrides(context={"rate_hz": 1.0})  # no memory: no rate to check
+    old = _as_version_1(vg_terrain_model.with_suffix(".onnx"), tmp_path / "v1" / "model.onnx")
+    assert ContextModel(old).metadata.format_version == 1
+    for model in (vg_terrain_model, old):
+        out = export_bundle(tmp_path / "lib.yaml", model, tmp_path / "bundle", config,
+                            force=True).out
+        report = check_bundle(out)
+        assert "single-frame model: odometry is not used" in report.notes
+        assert not any(n.startswith("warning") for n in report.notes)
+        readme = (out / "README.md").read_text()
+        assert "a single-frame model" in readme and "nav_msgs/Odometry" not in readme

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vagn.runtime.memory import FrameMemory, MemorySettings, past_index, travelled_m
+from vagn.runtime.memory import (
+    FrameMemory,
+    MemorySettings,
+    min_rate_hz,
+    past_index,
+    speed_band_mps,
+    travelled_m,
+)
 
 SETTINGS = MemorySettings(0.95, (0.8, 1.1), 3.0)
 
@@ -71,3 +78,47 @@ def test_the_recorded_choice_is_the_runtime_s(seed: int) -> None:
         else:
             assert got is not None and got[0] == float(j), (i, j)
         mem.add(float(d[i]), float(t[i]), _emb(i))
+
+
+def _every_frame_finds_a_past(speeds_mps: np.ndarray, rate_hz: float) -> bool:
+    """The slow reference: a frame every 1/rate_hz (2 ms more: the node predicts at the slot
+    or a little after), speeds_mps[k] · 1/rate_hz on before frame k; the ring's answer at
+    every frame once the start (max_age_s and 1.1 m) lies behind."""
+    mem = FrameMemory(SETTINGS)
+    ok = True
+    d = 0.37
+    for k, v in enumerate(speeds_mps):
+        d += float(v) / rate_hz
+        t = k * (1.0 / rate_hz + 0.002)
+        if t > SETTINGS.max_age_s + 1.0 and k > 1.2 * rate_hz / min(speeds_mps) + 1:
+            ok &= mem.past(d, t) is not None
+        mem.add(d, t, _emb(k))
+    return ok
+
+
+@pytest.mark.parametrize("rate_hz", [5.0, 2.0, 1.5])
+def test_the_speed_band_is_where_every_frame_finds_its_past_frame(rate_hz: float) -> None:
+    """Whatever the speed does inside the band, every frame finds its past frame; beyond
+    either end some frame does not: a little slower throughout, or now and then faster."""
+    slowest, fastest = speed_band_mps(SETTINGS, rate_hz)
+    assert fastest == pytest.approx(0.3 * rate_hz)
+    # 14, 5, 4 frames surely younger than 3 s
+    assert slowest == pytest.approx(0.8 * rate_hz / {5.0: 14, 2.0: 5, 1.5: 4}[rate_hz])
+    rng = np.random.default_rng(int(rate_hz * 10))
+    n = int(60 * rate_hz)
+    for _ in range(20):
+        assert _every_frame_finds_a_past(rng.uniform(slowest, fastest, n), rate_hz)
+    for v in np.linspace(1.001 * slowest, 0.999 * fastest, 12):  # constant, near the ends
+        assert _every_frame_finds_a_past(np.full(n, v), rate_hz), v
+    assert not _every_frame_finds_a_past(rng.uniform(slowest, 1.1 * fastest, n), rate_hz)
+    assert not _every_frame_finds_a_past(np.full(n, 0.99 * slowest), rate_hz)
+
+
+def test_below_the_lowest_rate_no_speed_works() -> None:
+    r = min_rate_hz(SETTINGS)
+    assert r == pytest.approx(1.0)  # above it 3 young frames 0.3 m apart reach 0.8 m back
+    lo, hi = speed_band_mps(SETTINGS, 1.01 * r)
+    assert lo < hi
+    lo, hi = speed_band_mps(SETTINGS, r)
+    assert lo > hi
+    assert speed_band_mps(MemorySettings(0.0, (0.0, 0.0), 0.0), 5.0) == (float("inf"), 0.0)

@@ -609,7 +609,8 @@ def check_bundle(path: Union[str, Path]) -> CheckReport:
         if meta.modality != bundle.settings.modality:
             raise VagnError(f"{path / rel}: modality '{meta.modality}' is not runtime.yaml's "
                             f"'{bundle.settings.modality}'")
-        if memories and meta.memory != memories[0][1]:
+        if memories and (meta.memory.enabled or memories[0][1].enabled) \
+                and meta.memory != memories[0][1]:
             raise VagnError(f"{path / rel}: its memory ({_memory_text(meta.memory)}) is not "
                             f"{memories[0][0]}'s ({_memory_text(memories[0][1])})")
         memories.append((rel, meta.memory))
@@ -650,12 +651,12 @@ def check_memory(bundle: Bundle, memory: MemorySettings, where: str) -> List[str
     rate = st.rate_hz
     slowest, fastest = speed_band_mps(memory, rate)
     lo, hi = memory.range_m
-    what = (f"a memory model ({_memory_text(memory)}) remembers a frame every {1 / rate:g} s "
+    what = (f"a memory model ({_memory_text(memory)}) remembers a frame every {1 / rate:.3g} s "
             f"(policy.rate_hz {rate:g})")
     if slowest > fastest:
         raise VagnError(f"{where}: {what}, so at no speed does every frame find its past frame "
                         f"{lo:g}–{hi:g} m back within {memory.max_age_s:g} s: raise "
-                        f"policy.rate_hz to ≥ {min_rate_hz(memory):.3g} (5 is the paper's), or "
+                        f"policy.rate_hz above {min_rate_hz(memory):.3g} (5 is the paper's), or "
                         "train a single-frame model (context.memory_m: 0)")
     band = (f"every frame finds its past frame between {slowest:.2g} and {fastest:.2g} m/s "
             f"(odometry on {st.odom_topic}; older than {st.odom_timeout_s:g} s: single-frame)")
@@ -665,10 +666,12 @@ def check_memory(bundle: Bundle, memory: MemorySettings, where: str) -> List[str
     beyond = {c or "default": v for c, v in speeds.items() if v > fastest + 1e-9}
     need = max(speeds.values()) / (hi - lo) if hi > lo else float("inf")
     if len(beyond) == len(speeds):
+        slow = min(speeds.values())
         raise VagnError(f"{where}: {what}, so every frame finds its past frame only up to "
                         f"{fastest:.2g} m/s, and every set drives faster (max_vel_x ≥ "
-                        f"{min(speeds.values()):g} m/s): raise policy.rate_hz to ≥ "
-                        f"{need:.3g}, or train with a wider context.memory_range_m")
+                        f"{slow:g} m/s): raise policy.rate_hz to ≥ {slow / (hi - lo):.3g} "
+                        f"(≥ {need:.3g} for every set), or train with a wider "
+                        "context.memory_range_m")
     notes = [f"memory: {band}"]
     if beyond:
         notes.append("warning: faster than that, some frames run single-frame (no past frame "

@@ -21,6 +21,7 @@ runtime code: Python 3.8 and numpy only.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Deque, NamedTuple, Optional, Sequence, Tuple, Union
 
@@ -39,26 +40,27 @@ class MemorySettings(NamedTuple):
 
 def speed_band_mps(settings: MemorySettings, rate_hz: float) -> Tuple[float, float]:
     """(slowest, fastest) speed at which every frame finds a usable past frame, with frames
-    remembered 1/rate_hz apart (the predictions): at speed v they lie v/rate_hz apart, so the
-    range [low, high] holds one at every frame while v ≤ (high − low)·rate_hz, and the one at
-    `low` back is young enough while v ≥ low / (max_age_s − 1/rate_hz). Empty (slowest >
-    fastest) where no speed works; (inf, 0) for a single-frame model."""
+    remembered 1/rate_hz apart (the predictions), whatever the speed does inside the band.
+    Frames lie v/rate_hz apart at speed v, so the range [low, high] holds one at every frame
+    while v ≤ (high − low)·rate_hz; only the K = ⌈max_age_s·rate_hz⌉ − 1 latest are surely
+    young enough (predictions come 1/rate_hz apart or a little more), and they reach `low`
+    back while v ≥ low·rate_hz / K. Empty (slowest > fastest) where no speed works; (inf, 0)
+    for a single-frame model."""
     lo, hi = settings.range_m
     if not settings.enabled or rate_hz <= 0:
         return float("inf"), 0.0
-    fastest = (hi - lo) * rate_hz
-    spare_s = settings.max_age_s - 1.0 / rate_hz
-    slowest = lo / spare_s if spare_s > 0 else float("inf")
-    return slowest, fastest
+    young = math.ceil(settings.max_age_s * rate_hz - 1e-9) - 1
+    slowest = lo * rate_hz / young if young > 0 else float("inf")
+    return slowest, (hi - lo) * rate_hz
 
 
 def min_rate_hz(settings: MemorySettings) -> float:
-    """The lowest prediction rate at which some speed finds a past frame at every frame (where
-    `speed_band_mps` closes to one speed): high / ((high − low)·max_age_s)."""
+    """The prediction rate above which `speed_band_mps` is not empty: K young frames must
+    span `low` in steps of at most high − low, K ≥ ⌈low / (high − low)⌉."""
     lo, hi = settings.range_m
     if not settings.enabled or hi <= lo:
         return float("inf")
-    return hi / ((hi - lo) * settings.max_age_s)
+    return math.ceil(lo / (hi - lo) - 1e-9) / settings.max_age_s
 
 
 def travelled_m(xy: np.ndarray) -> np.ndarray:
