@@ -66,10 +66,26 @@ def terrain_segments(small_demo: Path, tmp_path_factory: pytest.TempPathFactory)
 
 
 @pytest.fixture(scope="session")
+def vg_terrain_memory_model(small_demo: Path, terrain_segments: Path,
+                            tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same VG model as a memory network (the default, 0.95 m back): the node's test
+    feeds it odometry. Twelve epochs at 0.001: at vg_terrain_model's 0.005 (8 epochs) the
+    memory network collapsed to one context on this small demo (single-frame accuracy 0.38;
+    here 0.86, with the past frame 0.87)."""
+    from vagn.context import train
+
+    root = tmp_path_factory.mktemp("runtime-vg-memory")
+    cfg = small_context_config(epochs=12, learning_rate=0.001)
+    assert cfg.context.memory_m > 0
+    return train(small_demo, root / "model.pt", cfg, "vg", seed=0,
+                 segments=terrain_segments).model_path
+
+
+@pytest.fixture(scope="session")
 def vg_terrain_model(small_demo: Path, terrain_segments: Path,
                      tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A VG model that tells grass from cement confidently (eight epochs), single-frame: the
-    node's tests feed it frames without odometry."""
+    """A VG model that tells grass from cement confidently (eight epochs), single-frame (the
+    bundle tests' single-frame and version-1 cases)."""
     from vagn.context import train
 
     root = tmp_path_factory.mktemp("runtime-vg")

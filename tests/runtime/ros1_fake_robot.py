@@ -7,8 +7,11 @@ names, defaults and ranges of BaseLocalPlanner.cfg / DWAPlanner.cfg / InflationP
 they clamp and refuse unknown names as move_base's do; before they start, the parameters of
 ros1/base.yaml are put on the parameter server, as move_base's launch file would.
 
+The robot drives along x at `--speed` m/s all the time and publishes nav_msgs/Odometry at
+50 Hz (as a Jackal's EKF on /odometry/filtered) until told `odom off`.
+
 Commands on stdin, one a line: `play NAME` (publish the frames of NAME at 20 Hz, cycling),
-`stop` (publish nothing), `quit`. Events on stdout, one JSON object a line:
+`stop` (publish no frames), `odom on` / `odom off` (publish odometry or not), `quit`. Events on stdout, one JSON object a line:
 `ready`; `set` (a server's update: the names and values the client sent, what it holds now, the
 wall time); `status` (the node's ~status messages); `playing` (the wall time of the first frame).
 """
@@ -26,6 +29,7 @@ import rospy
 import yaml
 from dynamic_reconfigure.encoding import decode_config
 from dynamic_reconfigure.server import Server
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image, LaserScan
 from std_msgs.msg import String
 
@@ -67,6 +71,8 @@ def main() -> None:
     parser.add_argument("--names", required=True, help="JSON: {planner: [...], inflation: [...]}")
     parser.add_argument("--image-topic", default="/camera/image_raw")
     parser.add_argument("--scan-topic", default="/front/scan")
+    parser.add_argument("--odom-topic", default="/odometry/filtered")
+    parser.add_argument("--speed", type=float, default=1.25, help="m/s along x")
     parser.add_argument("--status-topic", default="/vagn_context/status")
     args = parser.parse_args()
     names = json.loads(args.names)
@@ -126,8 +132,27 @@ def main() -> None:
             k += 1
             time.sleep(0.05)
 
+    pub_odom = rospy.Publisher(args.odom_topic, Odometry, queue_size=10)
+    odom_on = threading.Event()
+    odom_on.set()
+
+    def odom_loop() -> None:
+        start = time.monotonic()
+        while not stop.is_set():
+            if odom_on.is_set():
+                msg = Odometry()
+                msg.header.stamp, msg.header.frame_id = rospy.Time.now(), "odom"
+                msg.child_frame_id = "base_link"
+                msg.pose.pose.position.x = args.speed * (time.monotonic() - start)
+                msg.pose.pose.orientation.w = 1.0
+                msg.twist.twist.linear.x = args.speed
+                pub_odom.publish(msg)
+            time.sleep(0.02)
+
     thread = threading.Thread(target=publish_loop, daemon=True)
     thread.start()
+    odom_thread = threading.Thread(target=odom_loop, daemon=True)
+    odom_thread.start()
     emit("ready", t=time.time())
     for line in sys.stdin:
         cmd = line.split()
@@ -137,10 +162,14 @@ def main() -> None:
             playing["name"] = cmd[1]
         elif cmd[0] == "stop":
             playing["name"] = None
+        elif cmd[0] == "odom":
+            (odom_on.set if cmd[1] == "on" else odom_on.clear)()
+            emit("odom", on=cmd[1] == "on", t=time.time())
         elif cmd[0] == "quit":
             break
     stop.set()
     thread.join(timeout=2.0)
+    odom_thread.join(timeout=2.0)
     rospy.signal_shutdown("test done")
     emit("bye", t=time.time())
 

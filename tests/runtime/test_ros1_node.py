@@ -34,7 +34,7 @@ from vagn.config import Config
 from vagn.errors import VagnError
 from vagn.ingest import Demo
 from vagn.runtime.bundle import ParameterSet, export_bundle, load_bundle
-from vagn.runtime.model_file import ContextModel, ModelMetadata
+from vagn.runtime.model_file import ContextModel, ModelMetadata, softmax
 from vagn.runtime.predictor import ContextPredictor, PolicySettings
 from vagn.runtime.ros1_node import image_from_compressed, image_from_msg
 from vagn.runtime.switcher import Applier, ContextSwitcher
@@ -45,6 +45,7 @@ ROS_PYTHON = Path(os.environ.get("VAGN_ROS1_PYTHON", REPO / ".venv" / "ros1" / "
 CONTEXTS = ["GO", "CO", "GH", "CN"]
 SPEED_MPS = 1.5  #: the latency is reported as the distance the robot travels at this speed
 MAX_SWITCH_MS = 1000.0  #: a switch's bound: 15× the 65 ms measured on a 2-core machine
+ROBOT_SPEED_MPS = 1.25  #: the fake robot's odometry: entries 0.25 m apart at 5 Hz
 
 
 # ------------------------------------------------------------------------- without ROS
@@ -469,7 +470,7 @@ def _ros_missing() -> str | None:
     if not ROS_PYTHON.is_file():
         return f"{ROS_PYTHON} is missing"
     probe = subprocess.run([str(ROS_PYTHON), "-c", "import rospy, dynamic_reconfigure.server, "
-                            "sensor_msgs.msg, numpy, cv2, onnxruntime"],
+                            "sensor_msgs.msg, nav_msgs.msg, numpy, cv2, onnxruntime"],
                            capture_output=True, text=True, timeout=60)
     if probe.returncode != 0:
         return f"{ROS_PYTHON} cannot import the node's packages ({probe.stderr.strip()[-200:]})"
@@ -557,30 +558,59 @@ class Held:
             for role, values in (("planner", want.planner), ("inflation", want.inflation)))
 
 
-def _pick_frames(model: Path, demo_dir: Path, segments: Path) -> tuple[dict[str, Any], float]:
+def _pick_frames(model_path: Path, demo_dir: Path,
+                 segments: Path) -> tuple[dict[str, Any], float]:
     """Per context, demo frames (image + scan) the model gets right, whatever scan of the set
-    comes with whatever image (the node pairs the newest of each); and a threshold below
-    their confidences."""
+    comes with whatever image (the node pairs the newest of each) and, for a memory model,
+    whatever frame of the set is the past one or none (single-frame mode, the start); and a
+    threshold below their confidences. (A frame of the other context as the past one, at a
+    switch, may hold the old context back until the past frame is one of these too.)"""
+    from vagn.runtime.preprocess import image_to_input, scan_to_input
+
     demo = Demo.load(demo_dir)
     seg = Segmentation.load(segments)
     labels = seg.labels(demo.stamp_ns)
-    pred = ContextPredictor(ContextModel(model))
-    images, scans = np.asarray(demo.images), np.asarray(demo.scan_ranges)
+    model = ContextModel(model_path)
+    meta = model.metadata
+    images = np.stack([image_to_input(im, "rgb8", meta.input_size) for im in demo.images])
+    scans = np.stack([scan_to_input(np.asarray(sc), meta.scan_beams, meta.scan_clip_m,
+                                    meta.scan_beams_in) for sc in demo.scan_ranges])
+
+    def probs(k: int, pairs: list[tuple[int, int]], past: np.ndarray | None) -> np.ndarray:
+        """P(context k) of (image, scan) pairs, with `past` (an embedding) or none."""
+        i, j = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+        n = len(pairs)
+        if not model.memory.enabled:
+            return np.asarray(softmax(model.run(images[i], scans[j])[0]))[:, k]
+        has = np.full((n, 1), 0.0 if past is None else 1.0, np.float32)
+        emb = np.zeros((n, meta.embedding_size), np.float32) if past is None else \
+            np.repeat(past[None], n, axis=0)
+        return np.asarray(softmax(model.run(images[i], scans[j], emb, has)[0]))[:, k]
+
     out: dict[str, Any] = {}
     lowest = 1.0
     for k, name in enumerate(seg.contexts):
         idx = np.flatnonzero(labels == k)
-        probs = np.array([pred.probabilities(images[i], "rgb8", scans[i])[k] for i in idx])
-        best = list(idx[np.argsort(-probs)][:4])
+        single = probs(k, [(int(i), int(i)) for i in idx], None)
+        best = [int(i) for i in idx[np.argsort(-single)][:6]]
         while best:
-            conf = [pred.probabilities(images[i], "rgb8", scans[j])[k] for i in best
-                    for j in best]
-            if min(conf) > 0.5:
+            pairs = [(i, j) for i in best for j in best]
+            pasts: list[np.ndarray | None] = [None]
+            if model.memory.enabled:  # the embedding is the image's alone
+                emb = model.run(images[best], scans[best], np.zeros(
+                    (len(best), meta.embedding_size), np.float32),
+                    np.zeros((len(best), 1), np.float32))[1]
+                assert emb is not None
+                pasts += list(emb)
+            conf = min(float(probs(k, pairs, p).min()) for p in pasts)
+            if conf > 0.5:
                 break
             best = best[:-1]
         assert best, f"the model gets no {name} frame right"
-        lowest = min(lowest, min(conf))
-        out[f"{name}_images"], out[f"{name}_scans"] = images[best], scans[best]
+        lowest = min(lowest, conf)
+        raw = np.asarray(demo.images)
+        out[f"{name}_images"] = raw[best]
+        out[f"{name}_scans"] = np.asarray(demo.scan_ranges)[best]
     return out, min(0.6, lowest - 0.02)
 
 
@@ -608,16 +638,20 @@ ARRANGEMENTS = {
 
 @pytest.mark.parametrize("arrangement", list(ARRANGEMENTS))
 def test_the_node_switches_move_base_parameters_over_real_ros(
-        ros1: None, small_demo: Path, terrain_segments: Path, vg_terrain_model: Path,
+        ros1: None, small_demo: Path, terrain_segments: Path, vg_terrain_memory_model: Path,
         tmp_path: Path, arrangement: str) -> None:
+    """The node with a VG memory model: it switches with the fake robot's odometry (the
+    frames judged with their past frame), keeps switching single-frame when the odometry
+    stops, and puts the default set back when stopped."""
     python, backend, loaded = ARRANGEMENTS[arrangement]
-    frames, threshold = _pick_frames(vg_terrain_model.with_suffix(".onnx"), small_demo,
-                                     terrain_segments)
+    model = vg_terrain_memory_model
+    memory = ContextModel(model.with_suffix(".onnx")).memory
+    assert memory.enabled
+    frames, threshold = _pick_frames(model.with_suffix(".onnx"), small_demo, terrain_segments)
     np.savez(tmp_path / "frames.npz", **frames)
     make_library(tmp_path / "library.yaml", "trajectory_planner", ["grass", "cement"])
     config = Config().with_overrides(context={"confidence_threshold": threshold})
-    out = export_bundle(tmp_path / "library.yaml", vg_terrain_model, tmp_path / "bundle",
-                        config).out
+    out = export_bundle(tmp_path / "library.yaml", model, tmp_path / "bundle", config).out
     bundle = load_bundle(out)
     expected = bundle.sets
     assert expected["grass"] != expected["cement"] != expected[None]
@@ -648,7 +682,8 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
                 [str(ROS_PYTHON), str(Path(__file__).with_name("ros1_fake_robot.py")),
                  "--planner", "trajectory_planner", "--layer", bundle.library.inflation_layer,
                  "--base", str(out / "ros1/base.yaml"), "--frames", str(tmp_path / "frames.npz"),
-                 "--names", json.dumps(names)],
+                 "--names", json.dumps(names), "--speed", str(ROBOT_SPEED_MPS),
+                 "--odom-topic", bundle.settings.odom_topic],
                 env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=robot_err, text=True,
                 bufsize=1, start_new_session=True)
             procs["robot"] = robot
@@ -680,7 +715,8 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
             if python == "debian":
                 node_cmd, node_env = [str(ROS_PYTHON)], env
             else:
-                node_cmd, node_env = [sys.executable], {**env, "PYTHONPATH": ""}
+                # this checkout's vagn (the venv's editable install may point elsewhere)
+                node_cmd, node_env = [sys.executable], {**env, "PYTHONPATH": str(REPO / "src")}
             procs["node"] = subprocess.Popen(
                 [*node_cmd, "-m", "vagn.runtime.ros1_node", str(out), "--backend", backend],
                 env=node_env,
@@ -689,7 +725,17 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
             wait_until(lambda: held.holds(None), 40, "the default set at the node's start")
 
             latencies = []
-            for ctx in ("grass", "cement", None, "grass"):
+            switched: dict[str, dict[str, Any]] = {}
+            plan = [("grass", "on"), ("cement", "on"), (None, "on"), ("grass", "on"),
+                    ("odom off", "off"), ("cement", "off"), ("grass", "off")]
+            for ctx, odom in plan:
+                if ctx == "odom off":
+                    # the robot drives on with grass in view; the odometry stops
+                    command("odom off")
+                    events.wait(lambda e: e["event"] == "status"
+                                and e["data"].get("odometry") == "stopped", 15,
+                                "a status in single-frame mode")
+                    continue
                 # a context lasts longer than the update interval on a robot: measure the switch,
                 # not the rate limit (which would hold a switch back until the interval is over)
                 time.sleep(bundle.settings.min_reconfigure_interval_s + 0.1)
@@ -705,12 +751,21 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
                 if ctx is None:
                     assert switch["image_wall"] is None and "no image" in switch["reason"]
                     continue
+                switched[f"{ctx} odom {odom}"] = switch
+                if odom == "off":  # single-frame mode, switching all the same
+                    assert switch["odometry"] == "stopped" and not switch["used_past"], switch
+                else:
+                    assert switch["odometry"] == "fresh", switch
                 playing = next(e["t"] for e in mine if e["event"] == "playing")
-                latencies.append({"context": ctx,
+                latencies.append({"context": ctx, "odometry": odom,
+                                  "used_past": switch["used_past"],
                                   "arrival_to_held_ms": 1000 * (t_held - switch["image_wall"]),
                                   "decision_to_held_ms": 1000 * (t_held - switch["decided_wall"]),
                                   "first_frame_to_held_ms": 1000 * (t_held - playing)})
 
+            # grass was seen over more than 0.8 m before cement came: the switch to cement
+            # was judged with its past frame (grass's or cement's own)
+            assert switched["cement odom on"]["used_past"], switched
             # every update held only values that changed, and every value is the bundle's
             assert len(held.updates) >= 8
             for server, before, sent, after in held.updates:
@@ -744,6 +799,8 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
     log = (tmp_path / "node.log").read_text()
     assert "Traceback" not in log, log
     assert "the default set is back" in log and loaded in log
+    assert "+ /odometry/filtered" in log and "memory: each frame is judged" in log
+    assert log.count("odometry stopped: single-frame mode") == 1, log
     assert all(p is None or p.returncode is not None for p in procs.values())
 
     arrival = [r["arrival_to_held_ms"] for r in latencies]
@@ -752,7 +809,9 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
                 "context switch to the moment both dynamic_reconfigure servers (planner and "
                 "inflation layer) hold the new set; first_frame_to_held includes the "
                 f"policy's wait, at most {bundle.settings.policy.hysteresis_frames} frames at "
-                f"{bundle.settings.rate_hz:g} Hz",
+                f"{bundle.settings.rate_hz:g} Hz, and with odometry the memory's (the past "
+                f"frame of the old context, up to {memory.range_m[1]:g} m at "
+                f"{ROBOT_SPEED_MPS:g} m/s)",
         "switches": latencies,
         "arrival_to_held_ms_mean": sum(arrival) / len(arrival),
         "arrival_to_held_ms_max": max(arrival),
@@ -768,6 +827,9 @@ def test_the_node_switches_move_base_parameters_over_real_ros(
     # first frame, most of it the hysteresis), so that only a regression of an order of
     # magnitude fails, not a busy machine: a switch that takes a second is 1.5 m at 1.5 m/s.
     assert report["arrival_to_held_ms_max"] < MAX_SWITCH_MS, report
-    # a switch waits at most M predictions, whatever their confidence
+    # a switch waits at most M predictions, whatever their confidence, and with odometry
+    # until the past frame is of the new context too (the memory's range at the robot's speed)
     hysteresis_ms = 1000 * bundle.settings.policy.hysteresis_frames / bundle.settings.rate_hz
-    assert report["first_frame_to_held_ms_max"] < hysteresis_ms + MAX_SWITCH_MS, report
+    memory_ms = 1000 * memory.range_m[1] / ROBOT_SPEED_MPS
+    assert report["first_frame_to_held_ms_max"] < hysteresis_ms + memory_ms + MAX_SWITCH_MS, \
+        report
