@@ -189,10 +189,12 @@ class MemoryNetV(nn.Module):
 
     def embed_pair(self, image: torch.Tensor,
                    past_image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        # both frames in one batch: one pass, and batch norm sees them together
-        both = self.image(torch.cat([image, past_image], dim=0))
-        n = image.shape[0]
-        return both[:n], both[n:]
+        # The past frame's embedding is computed without a gradient: the image branch learns
+        # from the current frames (whose embeddings are the past ones' later, with the same
+        # weights), and a training step costs 4 instead of 6 passes of the branch.
+        with torch.no_grad():
+            past = self.image(past_image)
+        return self.image(image), past
 
     def fit_forward(self, image: torch.Tensor, past_image: torch.Tensor, has_past: torch.Tensor,
                     scan: torch.Tensor) -> torch.Tensor:
