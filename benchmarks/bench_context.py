@@ -132,31 +132,30 @@ def main() -> None:
             figure(f"context_latency_ms_{modality}_torchscript",
                    latency_ms(result.model_path, image, scan), "ms", baseline=base,
                    note=f"TorchScript: {note}")
-        # the paper's single-frame VG at the default input size (untrained: latency does not
-        # depend on the weights), beside the memory model's
+        # the paper's single-frame VG at the default input size, beside the memory model's, and
+        # at the paper's input size
         hw = tuple(config.context.input_size)
-        net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
-        meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", hw, (0.5,) * 3, (0.25,) * 3,
-                        180, 720, 5.0, {"note": "untrained, for latency"})
-        x = rng.uniform(0, 1, (2, 3, *hw)).astype(np.float32)
-        s = rng.uniform(0, 1, (2, 180)).astype(np.float32)
-        export(net, meta, root / "single.pt", root / "single.onnx", x, s)
-        figure("context_latency_ms_vg_single", latency_ms(root / "single.onnx", image, scan),
-               "ms", baseline=eager_ms(net, root / "single.onnx", image, scan),
-               note=f"ONNX, an untrained single-frame VG (memory_m 0) at {hw[0]}×{hw[1]}; "
-                    f"baseline: the same preprocessing, the network eagerly in torch; 1 thread")
-        hw = (256, 320)
-        net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
-        meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", hw, (0.5,) * 3, (0.25,) * 3,
-                        180, 720, 5.0, {"note": "untrained, for latency"})
-        x = rng.uniform(0, 1, (2, 3, *hw)).astype(np.float32)
-        s = rng.uniform(0, 1, (2, 180)).astype(np.float32)
-        export(net, meta, root / "big.pt", root / "big.onnx", x, s)
-        figure("context_latency_ms_vg_256x320", latency_ms(root / "big.onnx", image, scan),
-               "ms", baseline=eager_ms(net, root / "big.onnx", image, scan),
-               note=f"ONNX, untrained VG at 256×320: a raw {h}×{w} bgr8 frame resized to it; "
-                    f"baseline: the same preprocessing, the network eagerly in torch; 1 thread")
+        untrained_vg_latency(root / "single", hw, image, scan, rng, "context_latency_ms_vg_single",
+                             f"ONNX, an untrained single-frame VG (memory_m 0) at {hw[0]}×{hw[1]}")
+        untrained_vg_latency(root / "big", (256, 320), image, scan, rng,
+                             "context_latency_ms_vg_256x320",
+                             f"ONNX, untrained VG at 256×320: a raw {h}×{w} bgr8 frame resized to it")
 
+
+def untrained_vg_latency(stem: Path, hw: tuple[int, ...], image: np.ndarray, scan: np.ndarray,
+                         rng: np.random.Generator, name: str, what: str) -> None:
+    """One figure: a single-frame VG with untrained weights (latency does not depend on them)
+    at input size `hw`, exported to `stem`.pt/.onnx and timed from its ONNX file."""
+    net = build("vg", 6, hw, (0.5,) * 3, (0.25,) * 3).eval()
+    meta = metadata(tuple(f"c{i}" for i in range(6)), "vg", (hw[0], hw[1]), (0.5,) * 3,
+                    (0.25,) * 3, 180, 720, 5.0, {"note": "untrained, for latency"})
+    x = rng.uniform(0, 1, (2, 3, *hw)).astype(np.float32)
+    s = rng.uniform(0, 1, (2, 180)).astype(np.float32)
+    onnx_path = stem.with_suffix(".onnx")
+    export(net, meta, stem.with_suffix(".pt"), onnx_path, x, s)
+    figure(name, latency_ms(onnx_path, image, scan), "ms",
+           baseline=eager_ms(net, onnx_path, image, scan),
+           note=f"{what}; baseline: the same preprocessing, the network eagerly in torch; 1 thread")
 
 if __name__ == "__main__":
     main()
