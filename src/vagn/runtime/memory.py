@@ -15,8 +15,8 @@ little about where it is now. With no such entry the predictor runs as at the st
 frame stands in for the past one (the network was trained that way too). Odometry that stops, or
 jumps back (a restarted EKF), empties the ring.
 
-`past_index` is the same choice over a recorded demo (training, `vagn predict`). This module is
-runtime code: Python 3.8 and numpy only.
+`past_index` is the same choice (`nearest_usable`) over a recorded demo, for training. This
+module is runtime code: Python 3.8 and numpy only.
 """
 
 from __future__ import annotations
@@ -72,10 +72,17 @@ def travelled_m(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(step)])
 
 
-def usable(back_m: float, age_s: float, settings: MemorySettings) -> bool:
-    """Whether an entry `back_m` of travel and `age_s` seconds back may serve as the past."""
+def nearest_usable(back_m: np.ndarray, age_s: np.ndarray, settings: MemorySettings) -> int:
+    """The one rule: of entries `back_m` of travel and `age_s` seconds back (oldest first), the
+    position of the one nearest to `memory_m` back whose distance back lies in the trained range
+    and whose age is at most `max_age_s` (of two as near, the newer); -1 when there is none."""
     lo, hi = settings.range_m
-    return lo - 1e-9 <= back_m <= hi + 1e-9 and 0.0 <= age_s <= settings.max_age_s
+    ok = (back_m >= lo - 1e-9) & (back_m <= hi + 1e-9) & (age_s >= 0.0) & (
+        age_s <= settings.max_age_s)
+    if not ok.any():
+        return -1
+    err = np.where(ok, np.abs(back_m - settings.memory_m), np.inf)
+    return len(err) - 1 - int(np.argmin(err[::-1]))
 
 
 class FrameMemory:
@@ -100,13 +107,12 @@ class FrameMemory:
         if self._entries and travelled < self._entries[-1][0] - 1e-6:
             self.clear()  # the odometry went back to an earlier distance: it restarted
             return None
-        target = self.settings.memory_m
-        best, best_err = None, np.inf
-        for d, t, emb in self._entries:  # oldest first: `<=` keeps the newer of two as near
-            back = travelled - d
-            if usable(back, stamp_s - t, self.settings) and abs(back - target) <= best_err:
-                best, best_err = emb, abs(back - target)
-        return best
+        if not self._entries:
+            return None
+        d = np.array([e[0] for e in self._entries])
+        t = np.array([e[1] for e in self._entries])
+        k = nearest_usable(travelled - d, stamp_s - t, self.settings)
+        return None if k < 0 else self._entries[k][2]
 
     def add(self, travelled: Optional[float], stamp_s: float, embedding: np.ndarray) -> None:
         """Remember a frame's embedding; entries no longer usable are dropped."""
@@ -122,21 +128,12 @@ class FrameMemory:
 
 def past_index(travelled: Union[Sequence[float], np.ndarray],
                stamp_s: Union[Sequence[float], np.ndarray], i: int, back_m: float,
-               settings: MemorySettings, candidates: Optional[Sequence[int]] = None) -> int:
-    """The recorded frame to use as frame i's past one, `back_m` of travel back: the one
-    nearest to that distance among `candidates` (default: all frames before i) that is usable
-    (`usable`, with its distance back; of two as near, the newer); -1 when there is none (use
-    frame i itself)."""
+               settings: MemorySettings) -> int:
+    """The recorded frame to use as frame i's past one, `back_m` of travel back, by the
+    runtime's rule (`nearest_usable`, with `back_m` in place of `memory_m`) over all frames
+    before i; -1 when there is none (use frame i itself)."""
+    if i <= 0:
+        return -1
     d = np.asarray(travelled, dtype=np.float64)
     t = np.asarray(stamp_s, dtype=np.float64)
-    idx = np.arange(i) if candidates is None else np.asarray(candidates, dtype=np.int64)
-    idx = idx[idx < i]
-    if len(idx) == 0:
-        return -1
-    back = d[i] - d[idx]
-    lo, hi = settings.range_m
-    ok = (back >= lo - 1e-9) & (back <= hi + 1e-9) & (t[i] - t[idx] <= settings.max_age_s)
-    if not ok.any():
-        return -1
-    err = np.where(ok, np.abs(back - back_m), np.inf)
-    return int(idx[len(idx) - 1 - int(np.argmin(err[::-1]))])  # a tie: the newer frame
+    return nearest_usable(d[i] - d[:i], t[i] - t[:i], settings._replace(memory_m=back_m))
