@@ -149,13 +149,11 @@ class ContextModel:
         current frames' (None for a single-frame model)."""
         images = np.ascontiguousarray(images, dtype=np.float32)
         n = images.shape[0]
+        feed = {"image": images}
         if self.metadata.modality == "vg":
             if scans is None:
                 raise VagnError(f"{self.path}: a VG model needs the laser scan too")
-            scans = np.ascontiguousarray(scans, dtype=np.float32)
-        feed = {"image": images}
-        if scans is not None and self.metadata.modality == "vg":
-            feed["scan"] = scans
+            feed["scan"] = np.ascontiguousarray(scans, dtype=np.float32)
         if self.memory.enabled:
             e = self.metadata.embedding_size
             past = (np.zeros((n, e), np.float32) if past_embedding is None
@@ -212,11 +210,9 @@ class ContextModel:
             raise VagnError(f"{self.path}: not a vagn context model (no '{KIND}' metadata)")
         self.metadata = ModelMetadata(_parse_json(props[METADATA_KEY], self.path),
                                       str(self.path))
-        names = [i.name for i in session.get_inputs()]
 
         def run(feed: Dict[str, np.ndarray]) -> List[np.ndarray]:
-            if self.metadata.format_version < 2:  # version 1 named its inputs by position
-                feed = dict(zip(names, [feed[k] for k in INPUTS if k in feed]))
+            # by name: version 1 files too name their inputs `image` and `scan`
             return [np.asarray(o) for o in session.run(None, feed)]
 
         self._run = run
